@@ -1,0 +1,209 @@
+//! Small dense linear-algebra helpers on top of nalgebra: eigenvalues with failure as an error,
+//! Kronecker products, Stein (discrete Lyapunov) equations, realification of complex matrices.
+
+use nalgebra::{Complex, DMatrix, DVector};
+
+use crate::error::{CoreError, Result};
+
+/// Complex number type used throughout.
+pub type C64 = Complex<f64>;
+
+/// Eigenvalues of a real square matrix (real Schur form), sorted by real part then imaginary part
+/// so results are deterministic.
+pub fn eigenvalues(m: &DMatrix<f64>) -> Result<Vec<C64>> {
+    if m.nrows() != m.ncols() {
+        return Err(CoreError::dimension(
+            "eigenvalues",
+            "square matrix",
+            format!("{}x{}", m.nrows(), m.ncols()),
+        ));
+    }
+    if m.nrows() == 0 {
+        return Ok(Vec::new());
+    }
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(CoreError::numerical("eigenvalues", "matrix has non-finite entries"));
+    }
+    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000)
+        .ok_or_else(|| CoreError::numerical("eigenvalues", "real Schur iteration did not converge"))?;
+    let mut ev: Vec<C64> = schur.complex_eigenvalues().iter().copied().collect();
+    sort_complex(&mut ev);
+    Ok(ev)
+}
+
+/// Eigenvalues of a complex square matrix (complex Schur form), sorted.
+pub fn eigenvalues_complex(m: &DMatrix<C64>) -> Result<Vec<C64>> {
+    if m.nrows() != m.ncols() {
+        return Err(CoreError::dimension(
+            "eigenvalues",
+            "square matrix",
+            format!("{}x{}", m.nrows(), m.ncols()),
+        ));
+    }
+    if m.nrows() == 0 {
+        return Ok(Vec::new());
+    }
+    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000).ok_or_else(
+        || CoreError::numerical("eigenvalues", "complex Schur iteration did not converge"),
+    )?;
+    let (_, t) = schur.unpack();
+    let mut ev: Vec<C64> = (0..t.nrows()).map(|i| t[(i, i)]).collect();
+    sort_complex(&mut ev);
+    Ok(ev)
+}
+
+/// Sorts complex numbers by real part, then imaginary part (total order on finite values).
+pub fn sort_complex(v: &mut [C64]) {
+    v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+}
+
+/// Kronecker product `a (x) b`.
+pub fn kron(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    a.kronecker(b)
+}
+
+/// Identity matrix of size `n`.
+pub fn eye(n: usize) -> DMatrix<f64> {
+    DMatrix::identity(n, n)
+}
+
+/// Real representation `[[Re, -Im], [Im, Re]]` of a complex matrix. Its spectrum is the spectrum
+/// of `m` together with its complex conjugate.
+pub fn realify(m: &DMatrix<C64>) -> DMatrix<f64> {
+    let (r, c) = m.shape();
+    let mut out = DMatrix::zeros(2 * r, 2 * c);
+    for i in 0..r {
+        for j in 0..c {
+            let z = m[(i, j)];
+            out[(i, j)] = z.re;
+            out[(i, j + c)] = -z.im;
+            out[(i + r, j)] = z.im;
+            out[(i + r, j + c)] = z.re;
+        }
+    }
+    out
+}
+
+/// Solves the Stein equation `s^2 P - (A - c I)^T P (A - c I) = I` for symmetric `P`.
+/// A positive definite solution exists exactly when every eigenvalue of `A` lies strictly inside
+/// the disc of centre `c` (real) and radius `s`; it is then that disc's Lyapunov certificate.
+/// Returns `None` when the linear system is singular (an eigenvalue on the circle).
+pub fn stein_disc(a: &DMatrix<f64>, c: f64, s: f64) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let ac = a - DMatrix::identity(n, n) * c;
+    // vec(X^T P X) = (X^T (x) X^T) vec(P)
+    let act = ac.transpose();
+    let kr = act.kronecker(&act);
+    let lhs = DMatrix::identity(n * n, n * n) * (s * s) - kr;
+    let rhs = DVector::from_column_slice(DMatrix::<f64>::identity(n, n).as_slice());
+    let sol = lhs.lu().solve(&rhs)?;
+    let p = DMatrix::from_column_slice(n, n, sol.as_slice());
+    let p = (&p + p.transpose()) * 0.5;
+    if p.iter().all(|x| x.is_finite()) {
+        Some(p)
+    } else {
+        None
+    }
+}
+
+/// Smallest eigenvalue of a symmetric matrix (symmetrized first).
+pub fn min_sym_eigenvalue(m: &DMatrix<f64>) -> f64 {
+    if m.nrows() == 0 {
+        return f64::INFINITY;
+    }
+    let s = (m + m.transpose()) * 0.5;
+    s.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+/// Largest eigenvalue of a symmetric matrix (symmetrized first).
+pub fn max_sym_eigenvalue(m: &DMatrix<f64>) -> f64 {
+    if m.nrows() == 0 {
+        return f64::NEG_INFINITY;
+    }
+    let s = (m + m.transpose()) * 0.5;
+    s.symmetric_eigenvalues().iter().copied().fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Orthonormal basis (N x (N-1)) of the subspace `{x : w^T x = 0}` for a nonzero vector `w`.
+pub fn orthogonal_complement(w: &DVector<f64>) -> DMatrix<f64> {
+    let n = w.len();
+    let wn = w / w.norm();
+    // Householder reflector mapping wn to e_k; its other columns span the complement.
+    let mut v = wn.clone();
+    let sign = if wn[0] >= 0.0 { 1.0 } else { -1.0 };
+    v[0] += sign;
+    let vn2 = v.norm_squared();
+    let h = DMatrix::identity(n, n) - (&v * v.transpose()) * (2.0 / vn2);
+    // First column of h is -sign * wn; the remaining columns are orthonormal and orthogonal to wn.
+    h.columns(1, n - 1).into_owned()
+}
+
+/// Moore-Penrose pseudo-inverse via SVD with relative tolerance.
+pub fn pinv(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let svd = m.clone().svd(true, true);
+    let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
+    let tol = smax * 1e-12 * (m.nrows().max(m.ncols()) as f64);
+    svd.pseudo_inverse(tol.max(f64::MIN_POSITIVE))
+        .map_err(|e| CoreError::numerical("pseudo-inverse", e))
+}
+
+/// Builds a matrix from rows (each a slice); caller guarantees equal lengths.
+pub fn from_rows(rows: &[Vec<f64>]) -> DMatrix<f64> {
+    let r = rows.len();
+    let c = rows.first().map_or(0, |x| x.len());
+    DMatrix::from_fn(r, c, |i, j| rows[i][j])
+}
+
+/// Rows of a matrix as nested vectors (for serialization).
+pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigenvalues_of_rotation_generator() {
+        let m = DMatrix::from_row_slice(2, 2, &[0.0, -2.0, 2.0, 0.0]);
+        let ev = eigenvalues(&m).unwrap();
+        assert!((ev[0] - C64::new(0.0, -2.0)).norm() < 1e-12);
+        assert!((ev[1] - C64::new(0.0, 2.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn realify_doubles_spectrum_with_conjugates() {
+        let m = DMatrix::from_row_slice(
+            2,
+            2,
+            &[C64::new(1.0, 2.0), C64::new(0.5, 0.0), C64::new(0.0, 0.0), C64::new(-3.0, -1.0)],
+        );
+        let ev = eigenvalues(&realify(&m)).unwrap();
+        let want = [C64::new(-3.0, -1.0), C64::new(-3.0, 1.0), C64::new(1.0, -2.0), C64::new(1.0, 2.0)];
+        for (a, b) in ev.iter().zip(want.iter()) {
+            assert!((a - b).norm() < 1e-12, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn stein_certificate_exists_iff_inside_disc() {
+        let a = DMatrix::from_row_slice(2, 2, &[-1.0, 1.0, -1.0, -1.0]); // eig -1 +/- i
+        let p = stein_disc(&a, 0.0, 2.0).unwrap();
+        assert!(min_sym_eigenvalue(&p) > 0.0);
+        // |eig| = sqrt(2) > 1: the unit disc has no positive definite certificate.
+        let p = stein_disc(&a, 0.0, 1.0).unwrap();
+        assert!(min_sym_eigenvalue(&p) < 0.0);
+        // residual of the equation, tolerance 1e-12
+        let r = &p * 1.0 - a.transpose() * &p * &a - DMatrix::identity(2, 2);
+        assert!(r.norm() < 1e-12);
+    }
+
+    #[test]
+    fn orthogonal_complement_is_orthonormal_and_orthogonal() {
+        let w = DVector::from_vec(vec![0.25, 0.25, 0.3, 0.2]);
+        let u = orthogonal_complement(&w);
+        assert_eq!(u.shape(), (4, 3));
+        assert!((u.transpose() * &u - DMatrix::identity(3, 3)).norm() < 1e-14);
+        assert!((w.transpose() * &u).norm() < 1e-15);
+    }
+}
