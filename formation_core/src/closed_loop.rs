@@ -35,11 +35,16 @@ fn closed_loop_with(l: &DMatrix<f64>, c: &Controller) -> DMatrix<f64> {
     let mut a = DMatrix::zeros(size, size);
     let (pn, vn) = (0, n * m);
     let xn = 2 * n * m;
-    a.view_mut((pn, vn), (n * m, n * m)).copy_from(&DMatrix::identity(n * m, n * m));
-    a.view_mut((vn, pn), (n * m, n * m)).copy_from(&l.kronecker(&c.h));
-    a.view_mut((vn, xn), (n * m, q * m)).copy_from(&i.kronecker(&c.k));
-    a.view_mut((xn, pn), (q * m, n * m)).copy_from(&l.kronecker(&c.g));
-    a.view_mut((xn, xn), (q * m, q * m)).copy_from(&i.kronecker(&c.f));
+    a.view_mut((pn, vn), (n * m, n * m))
+        .copy_from(&DMatrix::identity(n * m, n * m));
+    a.view_mut((vn, pn), (n * m, n * m))
+        .copy_from(&l.kronecker(&c.h));
+    a.view_mut((vn, xn), (n * m, q * m))
+        .copy_from(&i.kronecker(&c.k));
+    a.view_mut((xn, pn), (q * m, n * m))
+        .copy_from(&l.kronecker(&c.g));
+    a.view_mut((xn, xn), (q * m, q * m))
+        .copy_from(&i.kronecker(&c.f));
     a
 }
 
@@ -87,7 +92,13 @@ impl FormationModel {
         let reduced_laplacian = basis.transpose() * &laplacian * &basis;
         let ev = linalg::eigenvalues(&reduced_laplacian)?;
         let modes = group_modes(&ev, laplacian.norm());
-        Ok(FormationModel { laplacian, gamma, basis, reduced_laplacian, modes })
+        Ok(FormationModel {
+            laplacian,
+            gamma,
+            basis,
+            reduced_laplacian,
+            modes,
+        })
     }
 
     /// Number of agents N.
@@ -136,7 +147,8 @@ pub fn modal_block(lambda: C64, c: &Controller) -> DMatrix<f64> {
     let build = |lam: f64, with_ident: bool| {
         let mut m = DMatrix::zeros(s, s);
         if with_ident {
-            m.view_mut((0, n), (n, n)).copy_from(&DMatrix::identity(n, n));
+            m.view_mut((0, n), (n, n))
+                .copy_from(&DMatrix::identity(n, n));
             m.view_mut((n, 2 * n), (n, q)).copy_from(&c.k);
             m.view_mut((2 * n, 2 * n), (q, q)).copy_from(&c.f);
         }
@@ -163,17 +175,29 @@ pub fn group_modes(ev: &[C64], scale: f64) -> Vec<LaplacianMode> {
     let tol = 1e-8 * scale.max(1.0);
     let mut modes: Vec<LaplacianMode> = Vec::new();
     for z in ev {
-        let z = if z.im.abs() <= tol { C64::new(z.re, 0.0) } else { *z };
+        let z = if z.im.abs() <= tol {
+            C64::new(z.re, 0.0)
+        } else {
+            *z
+        };
         if z.im < 0.0 {
             continue;
         }
         if let Some(m) = modes.iter_mut().find(|m| (m.lambda - z).norm() <= tol) {
             m.multiplicity += 1;
         } else {
-            modes.push(LaplacianMode { lambda: z, multiplicity: 1 });
+            modes.push(LaplacianMode {
+                lambda: z,
+                multiplicity: 1,
+            });
         }
     }
-    modes.sort_by(|a, b| a.lambda.re.total_cmp(&b.lambda.re).then(a.lambda.im.total_cmp(&b.lambda.im)));
+    modes.sort_by(|a, b| {
+        a.lambda
+            .re
+            .total_cmp(&b.lambda.re)
+            .then(a.lambda.im.total_cmp(&b.lambda.im))
+    });
     modes
 }
 
@@ -198,7 +222,21 @@ mod tests {
     use proptest::prelude::*;
 
     fn ctrl(seed: &[f64]) -> Controller {
-        let f = DMatrix::from_row_slice(3, 3, &[0.0, 0.0, 0.0, seed[0], -3.0 + seed[1], 1.0, seed[2], -1.0, -2.0]);
+        let f = DMatrix::from_row_slice(
+            3,
+            3,
+            &[
+                0.0,
+                0.0,
+                0.0,
+                seed[0],
+                -3.0 + seed[1],
+                1.0,
+                seed[2],
+                -1.0,
+                -2.0,
+            ],
+        );
         let g = DMatrix::from_row_slice(3, 1, &[1.0, seed[3], seed[4]]);
         let k = DMatrix::from_row_slice(1, 3, &[seed[5], seed[6], seed[7]]);
         let h = DMatrix::from_row_slice(1, 1, &[seed[8]]);

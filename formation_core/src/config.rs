@@ -539,14 +539,27 @@ pub struct Gains {
 // ---------------------------------------------------------------- conversion helpers
 
 fn parse_yaml<T: for<'de> Deserialize<'de>>(text: &str, source: &str) -> Result<T> {
-    serde_yaml::from_str(text).map_err(|e| CoreError::Parse { file: source.to_string(), msg: e.to_string() })
+    serde_yaml::from_str(text).map_err(|e| CoreError::Parse {
+        file: source.to_string(),
+        msg: e.to_string(),
+    })
 }
 
 /// Validates a list of rows as a finite rows x cols matrix (`cols: None` = any, rectangular).
-pub fn matrix(rows: &[Vec<f64>], source: &str, field: &str, nrows: Option<usize>, ncols: Option<usize>) -> Result<DMatrix<f64>> {
+pub fn matrix(
+    rows: &[Vec<f64>],
+    source: &str,
+    field: &str,
+    nrows: Option<usize>,
+    ncols: Option<usize>,
+) -> Result<DMatrix<f64>> {
     if let Some(r) = nrows {
         if rows.len() != r {
-            return Err(CoreError::config(source, field, format!("expected {r} rows, got {}", rows.len())));
+            return Err(CoreError::config(
+                source,
+                field,
+                format!("expected {r} rows, got {}", rows.len()),
+            ));
         }
     }
     if rows.is_empty() {
@@ -555,11 +568,19 @@ pub fn matrix(rows: &[Vec<f64>], source: &str, field: &str, nrows: Option<usize>
     let c = ncols.unwrap_or(rows[0].len());
     for (i, row) in rows.iter().enumerate() {
         if row.len() != c {
-            return Err(CoreError::config(source, format!("{field}[{i}]"), format!("expected {c} entries, got {}", row.len())));
+            return Err(CoreError::config(
+                source,
+                format!("{field}[{i}]"),
+                format!("expected {c} entries, got {}", row.len()),
+            ));
         }
         for (j, x) in row.iter().enumerate() {
             if !x.is_finite() {
-                return Err(CoreError::config(source, format!("{field}[{i}][{j}]"), format!("must be finite, got {x}")));
+                return Err(CoreError::config(
+                    source,
+                    format!("{field}[{i}][{j}]"),
+                    format!("must be finite, got {x}"),
+                ));
             }
         }
     }
@@ -569,12 +590,20 @@ pub fn matrix(rows: &[Vec<f64>], source: &str, field: &str, nrows: Option<usize>
 fn finite_vec(v: &[f64], source: &str, field: &str, len: Option<usize>) -> Result<()> {
     if let Some(l) = len {
         if v.len() != l {
-            return Err(CoreError::config(source, field, format!("expected {l} entries, got {}", v.len())));
+            return Err(CoreError::config(
+                source,
+                field,
+                format!("expected {l} entries, got {}", v.len()),
+            ));
         }
     }
     for (i, x) in v.iter().enumerate() {
         if !x.is_finite() {
-            return Err(CoreError::config(source, format!("{field}[{i}]"), format!("must be finite, got {x}")));
+            return Err(CoreError::config(
+                source,
+                format!("{field}[{i}]"),
+                format!("must be finite, got {x}"),
+            ));
         }
     }
     Ok(())
@@ -584,9 +613,17 @@ fn vec3(v: &[f64]) -> Vector3<f64> {
     crate::vstruct::embed(v)
 }
 
-fn rows3(rows: &[Vec<f64>], n_agents: usize, dof: usize, source: &str, field: &str) -> Result<Vec<Vector3<f64>>> {
+fn rows3(
+    rows: &[Vec<f64>],
+    n_agents: usize,
+    dof: usize,
+    source: &str,
+    field: &str,
+) -> Result<Vec<Vector3<f64>>> {
     let m = matrix(rows, source, field, Some(n_agents), Some(dof))?;
-    Ok((0..n_agents).map(|i| vec3(&m.row(i).iter().copied().collect::<Vec<_>>())).collect())
+    Ok((0..n_agents)
+        .map(|i| vec3(&m.row(i).iter().copied().collect::<Vec<_>>()))
+        .collect())
 }
 
 /// Converts a raw state-space into a controller, naming `field` in errors.
@@ -596,7 +633,15 @@ pub fn state_space(raw: &RawStateSpace, source: &str, field: &str) -> Result<Con
     let g = matrix(&raw.G, source, &format!("{field}.G"), None, None)?;
     let k = matrix(&raw.K, source, &format!("{field}.K"), None, None)?;
     Controller::new(f, g, k, h, source).map_err(|e| match e {
-        CoreError::Config { file, field: fld, msg } => CoreError::Config { file, field: fld.replacen("controller", field, 1), msg },
+        CoreError::Config {
+            file,
+            field: fld,
+            msg,
+        } => CoreError::Config {
+            file,
+            field: fld.replacen("controller", field, 1),
+            msg,
+        },
         other => other,
     })
 }
@@ -611,34 +656,84 @@ impl Formation {
     /// Validates a raw formation.
     pub fn from_raw(raw: RawFormation, source: &str) -> Result<Self> {
         if !(1..=3).contains(&raw.dof) {
-            return Err(CoreError::config(source, "dof", format!("must be 1, 2 or 3, got {}", raw.dof)));
+            return Err(CoreError::config(
+                source,
+                "dof",
+                format!("must be 1, 2 or 3, got {}", raw.dof),
+            ));
         }
         let n_agents = raw.weights.len();
         let w = matrix(&raw.weights, source, "weights", None, Some(n_agents))?;
         let graph = SensingGraph::new(w, source)?;
         let shape = rows3(&raw.shape, n_agents, raw.dof, source, "shape")?;
         if !(raw.sample_time.is_finite() && raw.sample_time > 0.0 && raw.sample_time <= 1.0) {
-            return Err(CoreError::config(source, "sample_time", format!("must be in (0, 1] s, got {}", raw.sample_time)));
+            return Err(CoreError::config(
+                source,
+                "sample_time",
+                format!("must be in (0, 1] s, got {}", raw.sample_time),
+            ));
         }
-        let region = raw.region.map(|r| Region::new(r.r, r.qc, r.rho, source, "region")).transpose()?;
-        let synthesis = raw.synthesis.as_ref().map(|s| synthesis(s, source, raw.sample_time)).transpose()?;
-        let integral = synthesis.as_ref().map_or(true, |s| s.integral_action);
-        let initial_controller = raw.initial_controller.as_ref().map(|ic| initial_controller(ic, source, integral)).transpose()?;
+        let region = raw
+            .region
+            .map(|r| Region::new(r.r, r.qc, r.rho, source, "region"))
+            .transpose()?;
+        let synthesis = raw
+            .synthesis
+            .as_ref()
+            .map(|s| synthesis(s, source, raw.sample_time))
+            .transpose()?;
+        let integral = synthesis.as_ref().is_none_or(|s| s.integral_action);
+        let initial_controller = raw
+            .initial_controller
+            .as_ref()
+            .map(|ic| initial_controller(ic, source, integral))
+            .transpose()?;
         if let (Some(c), Some(s)) = (&initial_controller, &synthesis) {
-            if c.order() != s.order * if s.design == DesignMode::Full { 1 } else { c.dof() } {
-                return Err(CoreError::config(source, "synthesis.order", format!("is {} but the initial controller has order {}", s.order, c.order())));
+            if c.order()
+                != s.order
+                    * if s.design == DesignMode::Full {
+                        1
+                    } else {
+                        c.dof()
+                    }
+            {
+                return Err(CoreError::config(
+                    source,
+                    "synthesis.order",
+                    format!(
+                        "is {} but the initial controller has order {}",
+                        s.order,
+                        c.order()
+                    ),
+                ));
             }
             if s.integral_action && !c.has_integral_structure() {
                 return Err(CoreError::config(source, "initial_controller", "synthesis.integral_action is on but the initial controller is not in form (38) (first F rows zero, G = [I; ...])"));
             }
-            let want_n = if s.design == DesignMode::PerAxis { 1 } else { raw.dof };
+            let want_n = if s.design == DesignMode::PerAxis {
+                1
+            } else {
+                raw.dof
+            };
             if c.dof() != want_n {
-                return Err(CoreError::config(source, "initial_controller", format!("design `{}` needs an n = {want_n} controller, got n = {}", if want_n == 1 { "per_axis" } else { "full" }, c.dof())));
+                return Err(CoreError::config(
+                    source,
+                    "initial_controller",
+                    format!(
+                        "design `{}` needs an n = {want_n} controller, got n = {}",
+                        if want_n == 1 { "per_axis" } else { "full" },
+                        c.dof()
+                    ),
+                ));
             }
         }
         if let Some(c) = &initial_controller {
             crate::closed_loop::check_controller_dof(c, raw.dof, source).map_err(|e| match e {
-                CoreError::Config { file, msg, .. } => CoreError::Config { file, field: "initial_controller".into(), msg },
+                CoreError::Config { file, msg, .. } => CoreError::Config {
+                    file,
+                    field: "initial_controller".into(),
+                    msg,
+                },
                 other => other,
             })?;
         }
@@ -669,16 +764,40 @@ impl Formation {
     /// Looks up a scenario by name, with an error listing the known ones.
     pub fn scenario(&self, name: &str) -> Result<&Scenario> {
         self.scenarios.get(name).ok_or_else(|| {
-            CoreError::config(&self.source, "scenarios", format!("no scenario `{name}`; known: {:?}", self.scenarios.keys().collect::<Vec<_>>()))
+            CoreError::config(
+                &self.source,
+                "scenarios",
+                format!(
+                    "no scenario `{name}`; known: {:?}",
+                    self.scenarios.keys().collect::<Vec<_>>()
+                ),
+            )
         })
     }
 }
 
-fn initial_controller(ic: &RawInitialController, source: &str, integral: bool) -> Result<Controller> {
+fn initial_controller(
+    ic: &RawInitialController,
+    source: &str,
+    integral: bool,
+) -> Result<Controller> {
     let field = "initial_controller";
-    let count = [ic.transfer_function.is_some(), ic.state_space.is_some(), ic.poles.is_some()].iter().filter(|&&b| b).count();
+    let count = [
+        ic.transfer_function.is_some(),
+        ic.state_space.is_some(),
+        ic.poles.is_some(),
+    ]
+    .iter()
+    .filter(|&&b| b)
+    .count();
     if count != 1 {
-        return Err(CoreError::config(source, field, format!("give exactly one of `transfer_function`, `state_space`, `poles` (got {count})")));
+        return Err(CoreError::config(
+            source,
+            field,
+            format!(
+                "give exactly one of `transfer_function`, `state_space`, `poles` (got {count})"
+            ),
+        ));
     }
     if let Some(tf) = &ic.transfer_function {
         return lti::controller_from_tf(&tf.num, &tf.den, source);
@@ -702,17 +821,33 @@ fn initial_controller(ic: &RawInitialController, source: &str, integral: bool) -
 fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
     let f = |x: &str| format!("synthesis.{x}");
     if s.order == 0 || s.order > 20 {
-        return Err(CoreError::config(source, f("order"), format!("must be in 1..=20, got {}", s.order)));
+        return Err(CoreError::config(
+            source,
+            f("order"),
+            format!("must be in 1..=20, got {}", s.order),
+        ));
     }
     let design = match s.design.as_str() {
         "per_axis" => DesignMode::PerAxis,
         "full" => DesignMode::Full,
-        other => return Err(CoreError::config(source, f("design"), format!("must be `per_axis` or `full`, got `{other}`"))),
+        other => {
+            return Err(CoreError::config(
+                source,
+                f("design"),
+                format!("must be `per_axis` or `full`, got `{other}`"),
+            ))
+        }
     };
     let formulation = match s.formulation.as_str() {
         "modal" => Formulation::Modal,
         "full" => Formulation::Full,
-        other => return Err(CoreError::config(source, f("formulation"), format!("must be `modal` or `full`, got `{other}`"))),
+        other => {
+            return Err(CoreError::config(
+                source,
+                f("formulation"),
+                format!("must be `modal` or `full`, got `{other}`"),
+            ))
+        }
     };
     let sh = &s.shaping;
     let tighten = match sh.tighten.as_str() {
@@ -720,27 +855,53 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
         "sigma" => Tighten::Sigma,
         "r" => Tighten::R,
         "damping" => Tighten::Damping,
-        other => return Err(CoreError::config(source, f("shaping.tighten"), format!("must be one of `rho`, `sigma`, `r`, `damping`, got `{other}`"))),
+        other => {
+            return Err(CoreError::config(
+                source,
+                f("shaping.tighten"),
+                format!("must be one of `rho`, `sigma`, `r`, `damping`, got `{other}`"),
+            ))
+        }
     };
     for (name, v) in [("step", sh.step), ("min_step", sh.min_step)] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(CoreError::config(source, f(&format!("shaping.{name}")), format!("must be finite and > 0, got {v}")));
+            return Err(CoreError::config(
+                source,
+                f(&format!("shaping.{name}")),
+                format!("must be finite and > 0, got {v}"),
+            ));
         }
     }
     if !(sh.grow.is_finite() && sh.grow >= 1.0) {
-        return Err(CoreError::config(source, f("shaping.grow"), format!("must be >= 1, got {}", sh.grow)));
+        return Err(CoreError::config(
+            source,
+            f("shaping.grow"),
+            format!("must be >= 1, got {}", sh.grow),
+        ));
     }
     if sh.ccl_steps == 0 {
-        return Err(CoreError::config(source, f("shaping.ccl_steps"), "must be >= 1"));
+        return Err(CoreError::config(
+            source,
+            f("shaping.ccl_steps"),
+            "must be >= 1",
+        ));
     }
     if let Some(z) = sh.min_damping {
         if !(0.0..1.0).contains(&z) {
-            return Err(CoreError::config(source, f("shaping.min_damping"), format!("must be in [0, 1), got {z}")));
+            return Err(CoreError::config(
+                source,
+                f("shaping.min_damping"),
+                format!("must be in [0, 1), got {z}"),
+            ));
         }
     }
     if let Some(t) = sh.target {
         if !t.is_finite() {
-            return Err(CoreError::config(source, f("shaping.target"), "must be finite"));
+            return Err(CoreError::config(
+                source,
+                f("shaping.target"),
+                "must be finite",
+            ));
         }
     }
     let refine = s
@@ -748,17 +909,33 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
         .as_ref()
         .map(|r| {
             if !(0.0..1.0).contains(&r.min_damping) {
-                return Err(CoreError::config(source, f("refine.min_damping"), format!("must be in [0, 1), got {}", r.min_damping)));
+                return Err(CoreError::config(
+                    source,
+                    f("refine.min_damping"),
+                    format!("must be in [0, 1), got {}", r.min_damping),
+                ));
             }
-            Ok(Refine { enabled: r.enabled, min_damping: r.min_damping, max_iterations: r.max_iterations })
+            Ok(Refine {
+                enabled: r.enabled,
+                min_damping: r.min_damping,
+                max_iterations: r.max_iterations,
+            })
         })
         .transpose()?;
     let check_dt = s.check_dt.unwrap_or(dt);
     if !(check_dt.is_finite() && check_dt > 0.0) {
-        return Err(CoreError::config(source, f("check_dt"), format!("must be > 0, got {check_dt}")));
+        return Err(CoreError::config(
+            source,
+            f("check_dt"),
+            format!("must be > 0, got {check_dt}"),
+        ));
     }
     if !(s.lmi_margin.is_finite() && s.lmi_margin >= 0.0 && s.lmi_margin < 1.0) {
-        return Err(CoreError::config(source, f("lmi_margin"), format!("must be in [0, 1), got {}", s.lmi_margin)));
+        return Err(CoreError::config(
+            source,
+            f("lmi_margin"),
+            format!("must be in [0, 1), got {}", s.lmi_margin),
+        ));
     }
     Ok(SynthesisSpec {
         order: s.order,
@@ -781,10 +958,21 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
     })
 }
 
-fn scenario(name: &str, s: &RawScenario, source: &str, n: usize, dof: usize, shape: &[Vector3<f64>]) -> Result<Scenario> {
+fn scenario(
+    name: &str,
+    s: &RawScenario,
+    source: &str,
+    n: usize,
+    dof: usize,
+    shape: &[Vector3<f64>],
+) -> Result<Scenario> {
     let f = |x: &str| format!("scenarios.{name}.{x}");
     if !(s.duration.is_finite() && s.duration > 0.0) {
-        return Err(CoreError::config(source, f("duration"), format!("must be finite and > 0, got {}", s.duration)));
+        return Err(CoreError::config(
+            source,
+            f("duration"),
+            format!("must be finite and > 0, got {}", s.duration),
+        ));
     }
     let sp = match &s.steering_point {
         Some(v) => {
@@ -804,25 +992,57 @@ fn scenario(name: &str, s: &RawScenario, source: &str, n: usize, dof: usize, sha
     let disturbances = match &s.disturbances {
         Some(d) => {
             if !d.start.is_finite() || d.start < 0.0 {
-                return Err(CoreError::config(source, f("disturbances.start"), "must be finite and >= 0"));
+                return Err(CoreError::config(
+                    source,
+                    f("disturbances.start"),
+                    "must be finite and >= 0",
+                ));
             }
-            Some((d.start, rows3(&d.accelerations, n, dof, source, &f("disturbances.accelerations"))?))
+            Some((
+                d.start,
+                rows3(
+                    &d.accelerations,
+                    n,
+                    dof,
+                    source,
+                    &f("disturbances.accelerations"),
+                )?,
+            ))
         }
         None => None,
     };
     let pilot = match &s.pilot {
         None => Pilot::Hold,
         Some(p) => {
-            let count = [p.script.is_some(), p.steering_controller.is_some(), p.operator].iter().filter(|&&b| b).count();
+            let count = [
+                p.script.is_some(),
+                p.steering_controller.is_some(),
+                p.operator,
+            ]
+            .iter()
+            .filter(|&&b| b)
+            .count();
             if count > 1 {
-                return Err(CoreError::config(source, f("pilot"), "give at most one of `script`, `steering_controller`, `operator`"));
+                return Err(CoreError::config(
+                    source,
+                    f("pilot"),
+                    "give at most one of `script`, `steering_controller`, `operator`",
+                ));
             }
             if let Some(segs) = &p.script {
                 let mut out = Vec::new();
                 for (i, sg) in segs.iter().enumerate() {
                     let fs = f(&format!("pilot.script[{i}]"));
-                    if !(sg.start.is_finite() && sg.end.is_finite() && sg.start >= 0.0 && sg.end > sg.start) {
-                        return Err(CoreError::config(source, fs, format!("needs 0 <= start < end, got [{}, {})", sg.start, sg.end)));
+                    if !(sg.start.is_finite()
+                        && sg.end.is_finite()
+                        && sg.start >= 0.0
+                        && sg.end > sg.start)
+                    {
+                        return Err(CoreError::config(
+                            source,
+                            fs,
+                            format!("needs 0 <= start < end, got [{}, {})", sg.start, sg.end),
+                        ));
                     }
                     let lin = sg.linear.clone().unwrap_or_default();
                     if !lin.is_empty() {
@@ -835,10 +1055,19 @@ fn scenario(name: &str, s: &RawScenario, source: &str, n: usize, dof: usize, sha
                             return Err(CoreError::config(source, format!("{fs}.angular"), "a formation with dof < 3 can only rotate about z: x and y must be 0"));
                         }
                         if dof == 1 && ang[2] != 0.0 {
-                            return Err(CoreError::config(source, format!("{fs}.angular"), "a 1-DOF formation cannot rotate"));
+                            return Err(CoreError::config(
+                                source,
+                                format!("{fs}.angular"),
+                                "a 1-DOF formation cannot rotate",
+                            ));
                         }
                     }
-                    out.push(Segment { start: sg.start, end: sg.end, linear: vec3(&lin), angular: vec3(&ang) });
+                    out.push(Segment {
+                        start: sg.start,
+                        end: sg.end,
+                        linear: vec3(&lin),
+                        angular: vec3(&ang),
+                    });
                 }
                 Pilot::Script(out)
             } else if let Some(sc) = &p.steering_controller {
@@ -849,7 +1078,11 @@ fn scenario(name: &str, s: &RawScenario, source: &str, n: usize, dof: usize, sha
                 if sc.den.is_empty() || sc.den[0] == 0.0 || sc.num.len() > sc.den.len() {
                     return Err(CoreError::config(source, fs, "transfer function must be proper with a nonzero leading denominator coefficient"));
                 }
-                Pilot::Steering { num: sc.num.clone(), den: sc.den.clone(), reference: vec3(&sc.reference) }
+                Pilot::Steering {
+                    num: sc.num.clone(),
+                    den: sc.den.clone(),
+                    reference: vec3(&sc.reference),
+                }
             } else if p.operator {
                 Pilot::Operator
             } else {
@@ -860,7 +1093,11 @@ fn scenario(name: &str, s: &RawScenario, source: &str, n: usize, dof: usize, sha
     let sensor_noise = match &s.sensor_noise {
         Some(nz) => {
             if !(nz.stddev.is_finite() && nz.stddev >= 0.0) {
-                return Err(CoreError::config(source, f("sensor_noise.stddev"), "must be finite and >= 0"));
+                return Err(CoreError::config(
+                    source,
+                    f("sensor_noise.stddev"),
+                    "must be finite and >= 0",
+                ));
             }
             Some((nz.stddev, nz.seed))
         }
@@ -883,15 +1120,24 @@ impl Gains {
     pub fn from_yaml_str(text: &str, source: &str) -> Result<Self> {
         let raw: RawGains = parse_yaml(text, source)?;
         let controller = state_space(&raw.controller, source, "controller")?;
-        Ok(Gains { controller, meta: raw.design.unwrap_or_default(), source: source.to_string() })
+        Ok(Gains {
+            controller,
+            meta: raw.design.unwrap_or_default(),
+            source: source.to_string(),
+        })
     }
 
     /// Checks that the gains fit a formation (dimensions). Returns whether they are per-axis.
     pub fn check_dimensions(&self, formation: &Formation) -> Result<bool> {
-        crate::closed_loop::check_controller_dof(&self.controller, formation.dof, &self.source).map_err(|e| match e {
-            CoreError::Config { msg, .. } => CoreError::config(&self.source, "controller.H", format!("{msg} (formation file {})", formation.source)),
-            other => other,
-        })
+        crate::closed_loop::check_controller_dof(&self.controller, formation.dof, &self.source)
+            .map_err(|e| match e {
+                CoreError::Config { msg, .. } => CoreError::config(
+                    &self.source,
+                    "controller.H",
+                    format!("{msg} (formation file {})", formation.source),
+                ),
+                other => other,
+            })
     }
 
     /// Checks the graph fingerprint (if the gains carry one) against the formation's graph.

@@ -67,11 +67,18 @@ pub enum CoreError {
 impl CoreError {
     /// Shorthand for [`CoreError::Config`].
     pub fn config(file: &str, field: impl Into<String>, msg: impl Into<String>) -> Self {
-        CoreError::Config { file: file.to_string(), field: field.into(), msg: msg.into() }
+        CoreError::Config {
+            file: file.to_string(),
+            field: field.into(),
+            msg: msg.into(),
+        }
     }
     /// Shorthand for [`CoreError::Numerical`].
     pub fn numerical(what: impl Into<String>, msg: impl Into<String>) -> Self {
-        CoreError::Numerical { what: what.into(), msg: msg.into() }
+        CoreError::Numerical {
+            what: what.into(),
+            msg: msg.into(),
+        }
     }
     /// Shorthand for [`CoreError::Dimension`].
     pub fn dimension(
@@ -79,7 +86,11 @@ impl CoreError {
         expected: impl Into<String>,
         got: impl Into<String>,
     ) -> Self {
-        CoreError::Dimension { what: what.into(), expected: expected.into(), got: got.into() }
+        CoreError::Dimension {
+            what: what.into(),
+            expected: expected.into(),
+            got: got.into(),
+        }
     }
 }
 

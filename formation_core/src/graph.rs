@@ -25,7 +25,11 @@ impl SensingGraph {
     pub fn new(weights: DMatrix<f64>, source: &str) -> Result<Self> {
         let n = weights.nrows();
         if n < 2 {
-            return Err(CoreError::config(source, "weights", "need at least 2 agents"));
+            return Err(CoreError::config(
+                source,
+                "weights",
+                "need at least 2 agents",
+            ));
         }
         if weights.ncols() != n {
             return Err(CoreError::config(
@@ -41,7 +45,11 @@ impl SensingGraph {
                     return Err(CoreError::config(
                         source,
                         format!("weights[{i}][{j}]"),
-                        format!("weight of agent {} measuring agent {} is not finite ({w})", i + 1, j + 1),
+                        format!(
+                            "weight of agent {} measuring agent {} is not finite ({w})",
+                            i + 1,
+                            j + 1
+                        ),
                     ));
                 }
                 if w < 0.0 {
@@ -194,7 +202,10 @@ pub fn check_spanning_tree(w: &DMatrix<f64>) -> Result<()> {
         .filter(|(_, &s)| !s)
         .map(|(i, _)| i + 1)
         .collect();
-    Err(CoreError::NoSpanningTree { root: best.0 + 1, unreachable })
+    Err(CoreError::NoSpanningTree {
+        root: best.0 + 1,
+        unreachable,
+    })
 }
 
 /// Left null vector of a Laplacian normalised to sum 1, from `[L^T; 1^T] g = [0; 1]` in the
@@ -207,7 +218,11 @@ pub fn left_null_vector(l: &DMatrix<f64>) -> Result<DVector<f64>> {
     let mut b = DVector::zeros(n + 1);
     b[n] = 1.0;
     let svd = a.svd(true, true);
-    let smin = svd.singular_values.iter().copied().fold(f64::INFINITY, f64::min);
+    let smin = svd
+        .singular_values
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
     let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
     if smin <= 1e-12 * smax {
         return Err(CoreError::numerical(
@@ -215,10 +230,15 @@ pub fn left_null_vector(l: &DMatrix<f64>) -> Result<DVector<f64>> {
             "the Laplacian's zero eigenvalue is not simple (Assumption 1 fails)",
         ));
     }
-    let g = svd.solve(&b, 1e-14).map_err(|e| CoreError::numerical("gamma", e))?;
+    let g = svd
+        .solve(&b, 1e-14)
+        .map_err(|e| CoreError::numerical("gamma", e))?;
     let res = (l.transpose() * &g).norm();
     if res > 1e-9 * (1.0 + l.norm()) {
-        return Err(CoreError::numerical("gamma", format!("residual |gamma L| = {res:e}")));
+        return Err(CoreError::numerical(
+            "gamma",
+            format!("residual |gamma L| = {res:e}"),
+        ));
     }
     Ok(g)
 }
@@ -239,7 +259,11 @@ pub fn design_weights(
     let n = pattern.nrows();
     let what = "weight design";
     if pattern.ncols() != n || gamma.len() != n || nominal.shape() != (n, n) {
-        return Err(CoreError::dimension(what, format!("{n}x{n} pattern, gamma of {n}"), "other"));
+        return Err(CoreError::dimension(
+            what,
+            format!("{n}x{n} pattern, gamma of {n}"),
+            "other",
+        ));
     }
     if gamma.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
         return Err(CoreError::Infeasible {
@@ -259,7 +283,11 @@ pub fn design_weights(
         .filter(|&(i, j)| i != j && pattern[(i, j)])
         .collect();
     // Strong connectivity (needed for a positive gamma).
-    let adj = DMatrix::from_fn(n, n, |i, j| if pattern[(i, j)] && i != j { 1.0 } else { 0.0 });
+    let adj = DMatrix::from_fn(
+        n,
+        n,
+        |i, j| if pattern[(i, j)] && i != j { 1.0 } else { 0.0 },
+    );
     for root in 0..n {
         let seen = reachable_from(&adj, root);
         if let Some(miss) = seen.iter().position(|s| !s) {
@@ -293,11 +321,20 @@ pub fn design_weights(
         let mut cyc = vec![(i, k)];
         cyc.extend(path.windows(2).map(|w| (w[0], w[1])));
         for (a, b) in cyc {
-            let e = edges.iter().position(|&x| x == (a, b)).expect("edge on path exists");
+            let e = edges
+                .iter()
+                .position(|&x| x == (a, b))
+                .expect("edge on path exists");
             flow[e] += 1.0;
         }
     }
-    let cover: DVector<f64> = DVector::from_iterator(m, edges.iter().enumerate().map(|(e, &(i, _))| flow[e] / gamma[i]));
+    let cover: DVector<f64> = DVector::from_iterator(
+        m,
+        edges
+            .iter()
+            .enumerate()
+            .map(|(e, &(i, _))| flow[e] / gamma[i]),
+    );
     let scale = x0.iter().map(|v| v.abs()).sum::<f64>().max(1e-300) / cover.sum();
     let cover: DVector<f64> = cover * scale;
     let floor = 1e-3 * cover.min();
@@ -350,7 +387,9 @@ pub(crate) mod tests {
         DMatrix::from_row_slice(
             4,
             4,
-            &[0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.5, 1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+            &[
+                0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.5, 1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0,
+            ],
         )
     }
 
@@ -369,10 +408,18 @@ pub(crate) mod tests {
         let w = DMatrix::from_row_slice(
             4,
             4,
-            &[0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0],
+            &[
+                0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0,
+            ],
         );
         let e = SensingGraph::new(w, "f.yaml").unwrap_err();
-        assert_eq!(e, CoreError::NoSpanningTree { root: 1, unreachable: vec![3, 4] });
+        assert_eq!(
+            e,
+            CoreError::NoSpanningTree {
+                root: 1,
+                unreachable: vec![3, 4]
+            }
+        );
         assert!(e.to_string().contains("[3, 4]"));
     }
 
@@ -381,11 +428,17 @@ pub(crate) mod tests {
         let mut w = paper_weights();
         w[(1, 2)] = -0.5;
         let e = SensingGraph::new(w, "cfg.yaml").unwrap_err().to_string();
-        assert!(e.contains("cfg.yaml") && e.contains("weights[1][2]") && e.contains("negative"), "{e}");
+        assert!(
+            e.contains("cfg.yaml") && e.contains("weights[1][2]") && e.contains("negative"),
+            "{e}"
+        );
         let mut w = paper_weights();
         w[(3, 1)] = f64::NAN;
         let e = SensingGraph::new(w, "cfg.yaml").unwrap_err().to_string();
-        assert!(e.contains("weights[3][1]") && e.contains("not finite"), "{e}");
+        assert!(
+            e.contains("weights[3][1]") && e.contains("not finite"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -420,7 +473,11 @@ pub(crate) mod tests {
     #[test]
     fn weight_design_refuses_a_graph_that_is_not_strongly_connected() {
         // chain 1 <- 2 <- 3 (leader-follower): gamma concentrates on the root
-        let pattern = DMatrix::from_row_slice(3, 3, &[false, false, false, true, false, false, false, true, false]);
+        let pattern = DMatrix::from_row_slice(
+            3,
+            3,
+            &[false, false, false, true, false, false, false, true, false],
+        );
         let gamma = DVector::from_element(3, 1.0 / 3.0);
         let e = design_weights(&pattern, &gamma, &DMatrix::from_element(3, 3, 1.0)).unwrap_err();
         assert!(e.to_string().contains("strongly connected"), "{e}");

@@ -22,10 +22,15 @@ pub fn eigenvalues(m: &DMatrix<f64>) -> Result<Vec<C64>> {
         return Ok(Vec::new());
     }
     if m.iter().any(|x| !x.is_finite()) {
-        return Err(CoreError::numerical("eigenvalues", "matrix has non-finite entries"));
+        return Err(CoreError::numerical(
+            "eigenvalues",
+            "matrix has non-finite entries",
+        ));
     }
-    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000)
-        .ok_or_else(|| CoreError::numerical("eigenvalues", "real Schur iteration did not converge"))?;
+    let schur =
+        nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000).ok_or_else(|| {
+            CoreError::numerical("eigenvalues", "real Schur iteration did not converge")
+        })?;
     let mut ev: Vec<C64> = schur.complex_eigenvalues().iter().copied().collect();
     sort_complex(&mut ev);
     Ok(ev)
@@ -43,9 +48,10 @@ pub fn eigenvalues_complex(m: &DMatrix<C64>) -> Result<Vec<C64>> {
     if m.nrows() == 0 {
         return Ok(Vec::new());
     }
-    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000).ok_or_else(
-        || CoreError::numerical("eigenvalues", "complex Schur iteration did not converge"),
-    )?;
+    let schur =
+        nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000).ok_or_else(|| {
+            CoreError::numerical("eigenvalues", "complex Schur iteration did not converge")
+        })?;
     let (_, t) = schur.unpack();
     let mut ev: Vec<C64> = (0..t.nrows()).map(|i| t[(i, i)]).collect();
     sort_complex(&mut ev);
@@ -112,7 +118,10 @@ pub fn min_sym_eigenvalue(m: &DMatrix<f64>) -> f64 {
         return f64::INFINITY;
     }
     let s = (m + m.transpose()) * 0.5;
-    s.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min)
+    s.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Largest eigenvalue of a symmetric matrix (symmetrized first).
@@ -121,7 +130,10 @@ pub fn max_sym_eigenvalue(m: &DMatrix<f64>) -> f64 {
         return f64::NEG_INFINITY;
     }
     let s = (m + m.transpose()) * 0.5;
-    s.symmetric_eigenvalues().iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    s.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// Orthonormal basis (N x (N-1)) of the subspace `{x : w^T x = 0}` for a nonzero vector `w`.
@@ -156,7 +168,9 @@ pub fn from_rows(rows: &[Vec<f64>]) -> DMatrix<f64> {
 
 /// Rows of a matrix as nested vectors (for serialization).
 pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect()
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
 }
 
 #[cfg(test)]
@@ -176,10 +190,20 @@ mod tests {
         let m = DMatrix::from_row_slice(
             2,
             2,
-            &[C64::new(1.0, 2.0), C64::new(0.5, 0.0), C64::new(0.0, 0.0), C64::new(-3.0, -1.0)],
+            &[
+                C64::new(1.0, 2.0),
+                C64::new(0.5, 0.0),
+                C64::new(0.0, 0.0),
+                C64::new(-3.0, -1.0),
+            ],
         );
         let ev = eigenvalues(&realify(&m)).unwrap();
-        let want = [C64::new(-3.0, -1.0), C64::new(-3.0, 1.0), C64::new(1.0, -2.0), C64::new(1.0, 2.0)];
+        let want = [
+            C64::new(-3.0, -1.0),
+            C64::new(-3.0, 1.0),
+            C64::new(1.0, -2.0),
+            C64::new(1.0, 2.0),
+        ];
         for (a, b) in ev.iter().zip(want.iter()) {
             assert!((a - b).norm() < 1e-12, "{a} vs {b}");
         }

@@ -37,21 +37,41 @@ impl Controller {
         let n = h.nrows();
         let shape = |m: &DMatrix<f64>| format!("{}x{}", m.nrows(), m.ncols());
         if q == 0 || f.ncols() != q {
-            return Err(CoreError::config(source, "controller.F", format!("must be square q x q with q >= 1, got {}", shape(&f))));
+            return Err(CoreError::config(
+                source,
+                "controller.F",
+                format!("must be square q x q with q >= 1, got {}", shape(&f)),
+            ));
         }
         if n == 0 || h.ncols() != n {
-            return Err(CoreError::config(source, "controller.H", format!("must be square n x n with n >= 1, got {}", shape(&h))));
+            return Err(CoreError::config(
+                source,
+                "controller.H",
+                format!("must be square n x n with n >= 1, got {}", shape(&h)),
+            ));
         }
         if g.shape() != (q, n) {
-            return Err(CoreError::config(source, "controller.G", format!("must be {q}x{n} (q x n, from F and H), got {}", shape(&g))));
+            return Err(CoreError::config(
+                source,
+                "controller.G",
+                format!("must be {q}x{n} (q x n, from F and H), got {}", shape(&g)),
+            ));
         }
         if k.shape() != (n, q) {
-            return Err(CoreError::config(source, "controller.K", format!("must be {n}x{q} (n x q, from F and H), got {}", shape(&k))));
+            return Err(CoreError::config(
+                source,
+                "controller.K",
+                format!("must be {n}x{q} (n x q, from F and H), got {}", shape(&k)),
+            ));
         }
         for (name, m) in [("F", &f), ("G", &g), ("K", &k), ("H", &h)] {
             if let Some(idx) = m.iter().position(|x| !x.is_finite()) {
                 let (i, j) = (idx % m.nrows(), idx / m.nrows());
-                return Err(CoreError::config(source, format!("controller.{name}[{i}][{j}]"), "is not finite"));
+                return Err(CoreError::config(
+                    source,
+                    format!("controller.{name}[{i}][{j}]"),
+                    "is not finite",
+                ));
             }
         }
         Ok(Controller { f, g, k, h })
@@ -98,13 +118,23 @@ impl Controller {
     /// Exact zero-order-hold discretization at sample time `dt` (eta held over each period).
     pub fn discretize(&self, dt: f64) -> Result<DiscreteController> {
         let (phi, gam) = zoh(&self.f, &self.g, dt)?;
-        Ok(DiscreteController { phi, gamma: gam, k: self.k.clone(), h: self.h.clone(), dt })
+        Ok(DiscreteController {
+            phi,
+            gamma: gam,
+            k: self.k.clone(),
+            h: self.h.clone(),
+            dt,
+        })
     }
 
     /// Transfer function of a SISO controller, `(num, den)` descending, den monic.
     pub fn transfer_function(&self) -> Result<(Vec<f64>, Vec<f64>)> {
         if self.dof() != 1 {
-            return Err(CoreError::dimension("transfer function", "SISO controller (n = 1)", format!("n = {}", self.dof())));
+            return Err(CoreError::dimension(
+                "transfer function",
+                "SISO controller (n = 1)",
+                format!("n = {}", self.dof()),
+            ));
         }
         // den = det(sI - F) via the characteristic polynomial of F from its eigenvalues;
         // num = det(sI - F + G K) - det(sI - F) + H det(sI - F)   (matrix determinant lemma)
@@ -147,7 +177,10 @@ pub fn char_poly(a: &DMatrix<f64>) -> Result<Vec<f64>> {
 /// augmented matrix `[[A, B], [0, 0]] dt`.
 pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     if !(dt.is_finite() && dt > 0.0) {
-        return Err(CoreError::numerical("zero-order hold", format!("sample time must be finite and > 0, got {dt}")));
+        return Err(CoreError::numerical(
+            "zero-order hold",
+            format!("sample time must be finite and > 0, got {dt}"),
+        ));
     }
     let (n, m) = (a.nrows(), b.ncols());
     let mut aug = DMatrix::zeros(n + m, n + m);
@@ -155,9 +188,15 @@ pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>,
     aug.view_mut((0, n), (n, m)).copy_from(&(b * dt));
     let e = aug.exp();
     if e.iter().any(|x| !x.is_finite()) {
-        return Err(CoreError::numerical("zero-order hold", "matrix exponential overflowed"));
+        return Err(CoreError::numerical(
+            "zero-order hold",
+            "matrix exponential overflowed",
+        ));
     }
-    Ok((e.view((0, 0), (n, n)).into_owned(), e.view((0, n), (n, m)).into_owned()))
+    Ok((
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    ))
 }
 
 /// The controller sampled at `dt`: `xi[k+1] = Phi xi[k] + Gamma eta[k]`, `u[k] = K xi[k] + H eta[k]`.
@@ -205,20 +244,36 @@ fn poly_eval(p: &[f64], s: f64) -> f64 {
 pub fn controller_from_tf(num: &[f64], den: &[f64], source: &str) -> Result<Controller> {
     let field = "initial_controller.transfer_function";
     if den.is_empty() || den[0] == 0.0 {
-        return Err(CoreError::config(source, format!("{field}.den"), "leading coefficient must be nonzero"));
+        return Err(CoreError::config(
+            source,
+            format!("{field}.den"),
+            "leading coefficient must be nonzero",
+        ));
     }
     if num.iter().chain(den.iter()).any(|x| !x.is_finite()) {
-        return Err(CoreError::config(source, field, "coefficients must be finite"));
+        return Err(CoreError::config(
+            source,
+            field,
+            "coefficients must be finite",
+        ));
     }
     let lead = den[0];
     let den: Vec<f64> = den.iter().map(|x| x / lead).collect();
     let num: Vec<f64> = trim_leading(num.iter().map(|x| x / lead).collect());
     let q = den.len() - 1;
     if q == 0 {
-        return Err(CoreError::config(source, format!("{field}.den"), "controller must have order >= 1"));
+        return Err(CoreError::config(
+            source,
+            format!("{field}.den"),
+            "controller must have order >= 1",
+        ));
     }
     if num.len() > den.len() {
-        return Err(CoreError::config(source, format!("{field}.num"), "transfer function is improper (numerator degree > denominator degree)"));
+        return Err(CoreError::config(
+            source,
+            format!("{field}.num"),
+            "transfer function is improper (numerator degree > denominator degree)",
+        ));
     }
     let mut nump = vec![0.0; den.len() - num.len()];
     nump.extend(num);
@@ -239,7 +294,15 @@ pub fn controller_from_tf(num: &[f64], den: &[f64], source: &str) -> Result<Cont
         dd.extend(d.iter());
         let rs: Vec<f64> = (0..=q).map(|i| nump[i] - h * sd[i] - c * dd[i]).collect();
         let r: Vec<f64> = rs[..q].to_vec(); // divide by s (last coefficient ~ 0)
-        let (af, bf, cf) = if q >= 2 { modal_realization(&d, &r[1..])? } else { (DMatrix::zeros(0, 0), DMatrix::zeros(0, 1), DMatrix::zeros(1, 0)) };
+        let (af, bf, cf) = if q >= 2 {
+            modal_realization(&d, &r[1..])?
+        } else {
+            (
+                DMatrix::zeros(0, 0),
+                DMatrix::zeros(0, 1),
+                DMatrix::zeros(1, 0),
+            )
+        };
         let mut f = DMatrix::zeros(q, q);
         let mut g = DMatrix::zeros(q, 1);
         let mut k = DMatrix::zeros(1, q);
@@ -276,7 +339,10 @@ fn modal_realization(d: &[f64], r: &[f64]) -> Result<(DMatrix<f64>, DMatrix<f64>
     let c = DMatrix::from_fn(1, m, |_, j| r[m - 1 - j]);
     let ev = linalg::eigenvalues(&a)?;
     let scale = ev.iter().map(|z| z.norm()).fold(1.0, f64::max);
-    let distinct = ev.iter().enumerate().all(|(i, x)| ev.iter().skip(i + 1).all(|y| (x - y).norm() > 1e-6 * scale));
+    let distinct = ev
+        .iter()
+        .enumerate()
+        .all(|(i, x)| ev.iter().skip(i + 1).all(|y| (x - y).norm() > 1e-6 * scale));
     if !distinct {
         return Ok((a, b, c));
     }
@@ -298,14 +364,21 @@ fn modal_realization(d: &[f64], r: &[f64]) -> Result<(DMatrix<f64>, DMatrix<f64>
             col += 2;
         }
     }
-    let ti = t.clone().try_inverse().ok_or_else(|| CoreError::numerical("modal realization", "singular modal basis"))?;
+    let ti = t
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| CoreError::numerical("modal realization", "singular modal basis"))?;
     let mut am = &ti * &a * &t;
     let mut bm = &ti * &b;
     let mut cm = &c * &t;
     // Balance each mode (1x1 or 2x2 block).
     let mut i = 0;
     while i < m {
-        let w = if i + 1 < m && am[(i + 1, i)].abs() > 1e-12 * scale { 2 } else { 1 };
+        let w = if i + 1 < m && am[(i + 1, i)].abs() > 1e-12 * scale {
+            2
+        } else {
+            1
+        };
         let bn = bm.rows(i, w).norm();
         let cn = cm.columns(i, w).norm();
         if bn > 0.0 && cn > 0.0 {
@@ -360,7 +433,11 @@ pub fn controller_from_poles(poles: &[C64], integral: bool, source: &str) -> Res
         p = next;
     }
     if p.iter().any(|c| c.im.abs() > 1e-9 * (1.0 + c.re.abs())) {
-        return Err(CoreError::config(source, field, "complex poles must come in conjugate pairs"));
+        return Err(CoreError::config(
+            source,
+            field,
+            "complex poles must come in conjugate pairs",
+        ));
     }
     let c: Vec<f64> = p.iter().map(|z| z.re).collect();
     // c(s) = s^2 den(s) - num(s), den monic of degree q, num of degree q - 1 (strictly proper).
@@ -381,7 +458,12 @@ mod tests {
     use proptest::prelude::*;
 
     pub(crate) fn paper_initial() -> Controller {
-        controller_from_tf(&[-84.88, -86.5776, -35.6496], &[1.0, 10.20, 41.61, 0.0], "test").unwrap()
+        controller_from_tf(
+            &[-84.88, -86.5776, -35.6496],
+            &[1.0, 10.20, 41.61, 0.0],
+            "test",
+        )
+        .unwrap()
     }
 
     #[test]
@@ -402,7 +484,10 @@ mod tests {
 
     #[test]
     fn pole_placement_gives_the_papers_initial_controller() {
-        let poles: Vec<C64> = [-2.0, -2.02, -2.04, -2.06, -2.08].iter().map(|&x| C64::new(x, 0.0)).collect();
+        let poles: Vec<C64> = [-2.0, -2.02, -2.04, -2.06, -2.08]
+            .iter()
+            .map(|&x| C64::new(x, 0.0))
+            .collect();
         let c = controller_from_poles(&poles, true, "test").unwrap();
         let (num, den) = c.transfer_function().unwrap();
         // paper: G_r(s) = -84.88 (s^2 + 1.02 s + 0.42) / (s (s^2 + 10.20 s + 41.61)); each printed
@@ -410,7 +495,10 @@ mod tests {
         assert!((num[0] - -84.88).abs() <= 0.005, "{num:?}");
         assert!((num[1] / num[0] - 1.02).abs() <= 0.005, "{num:?}");
         assert!((num[2] / num[0] - 0.42).abs() <= 0.005, "{num:?}");
-        assert!((den[1] - 10.20).abs() <= 0.005 && (den[2] - 41.61).abs() <= 0.005, "{den:?}");
+        assert!(
+            (den[1] - 10.20).abs() <= 0.005 && (den[2] - 41.61).abs() <= 0.005,
+            "{den:?}"
+        );
         assert_eq!(den[3], 0.0);
         // and the single-agent closed loop has the requested poles. Five poles 0.02 apart are
         // ill-conditioned (a relative coefficient error e moves them by ~ e * 1e9), so 1e-5.
@@ -423,12 +511,34 @@ mod tests {
 
     #[test]
     fn controller_validation_names_fields() {
-        let e = Controller::new(DMatrix::zeros(3, 3), DMatrix::zeros(2, 1), DMatrix::zeros(1, 3), DMatrix::zeros(1, 1), "g.yaml").unwrap_err().to_string();
-        assert!(e.contains("g.yaml") && e.contains("controller.G") && e.contains("3x1"), "{e}");
+        let e = Controller::new(
+            DMatrix::zeros(3, 3),
+            DMatrix::zeros(2, 1),
+            DMatrix::zeros(1, 3),
+            DMatrix::zeros(1, 1),
+            "g.yaml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("g.yaml") && e.contains("controller.G") && e.contains("3x1"),
+            "{e}"
+        );
         let mut f = DMatrix::zeros(3, 3);
         f[(1, 2)] = f64::INFINITY;
-        let e = Controller::new(f, DMatrix::zeros(3, 1), DMatrix::zeros(1, 3), DMatrix::zeros(1, 1), "g.yaml").unwrap_err().to_string();
-        assert!(e.contains("controller.F[1][2]") && e.contains("not finite"), "{e}");
+        let e = Controller::new(
+            f,
+            DMatrix::zeros(3, 1),
+            DMatrix::zeros(1, 3),
+            DMatrix::zeros(1, 1),
+            "g.yaml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("controller.F[1][2]") && e.contains("not finite"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -23,29 +23,59 @@ impl Region {
     pub fn new(r: f64, qc: f64, rho: f64, source: &str, field: &str) -> Result<Self> {
         for (name, v) in [("r", r), ("qc", qc), ("rho", rho)] {
             if !v.is_finite() {
-                return Err(CoreError::config(source, format!("{field}.{name}"), format!("must be finite, got {v}")));
+                return Err(CoreError::config(
+                    source,
+                    format!("{field}.{name}"),
+                    format!("must be finite, got {v}"),
+                ));
             }
         }
         if r <= 0.0 {
-            return Err(CoreError::config(source, format!("{field}.r"), format!("must be > 0, got {r}")));
+            return Err(CoreError::config(
+                source,
+                format!("{field}.r"),
+                format!("must be > 0, got {r}"),
+            ));
         }
         if rho <= 0.0 {
-            return Err(CoreError::config(source, format!("{field}.rho"), format!("must be > 0, got {rho}")));
+            return Err(CoreError::config(
+                source,
+                format!("{field}.rho"),
+                format!("must be > 0, got {rho}"),
+            ));
         }
         if qc >= 0.0 {
-            return Err(CoreError::config(source, format!("{field}.qc"), format!("must be < 0, got {qc}")));
+            return Err(CoreError::config(
+                source,
+                format!("{field}.qc"),
+                format!("must be < 0, got {qc}"),
+            ));
         }
         Ok(Region { r, qc, rho })
     }
 
     /// The disc `D(qc, rho)` with decay bound `sigma` and damping floor `zeta` (0 <= zeta < 1):
     /// `rho = |qc| sqrt(1 - zeta^2)`, `qc + rho = sigma`.
-    pub fn from_decay_damping(r: f64, sigma: f64, zeta: f64, source: &str, field: &str) -> Result<Self> {
+    pub fn from_decay_damping(
+        r: f64,
+        sigma: f64,
+        zeta: f64,
+        source: &str,
+        field: &str,
+    ) -> Result<Self> {
         if !(sigma < 0.0 && sigma.is_finite()) {
-            return Err(CoreError::config(source, format!("{field}.sigma"), format!("must be < 0, got {sigma}")));
+            return Err(CoreError::config(
+                source,
+                format!("{field}.sigma"),
+                format!("must be < 0, got {sigma}"),
+            ));
         }
         if !(0.0..1.0).contains(&zeta) {
-            return Err(CoreError::config(source, format!("{field}.zeta"), format!("must be in [0, 1), got {zeta}")));
+            return Err(CoreError::config(
+                source,
+                format!("{field}.zeta"),
+                format!("must be in [0, 1), got {zeta}"),
+            ));
         }
         let s = (1.0 - zeta * zeta).sqrt();
         let a = -sigma / (1.0 - s);
@@ -71,7 +101,11 @@ impl Region {
     /// Damping floor guaranteed by the disc alone, `sqrt(1 - (rho/qc)^2)` when `rho < |qc|`.
     pub fn disc_damping(&self) -> f64 {
         let t = self.rho / self.qc.abs();
-        if t < 1.0 { (1.0 - t * t).sqrt() } else { 0.0 }
+        if t < 1.0 {
+            (1.0 - t * t).sqrt()
+        } else {
+            0.0
+        }
     }
     /// The paper's `cos(theta)` at the circles' intersection (section 6).
     pub fn corner_damping(&self) -> f64 {
@@ -119,7 +153,9 @@ impl PoleAnalysis {
         for z in &poles {
             let m = z.norm();
             let d = if m > 0.0 { -z.re / m } else { 0.0 };
-            if d < worst_damping - 1e-15 || (d <= worst_damping + 1e-15 && z.im > worst_damped_pole.im) {
+            if d < worst_damping - 1e-15
+                || (d <= worst_damping + 1e-15 && z.im > worst_damped_pole.im)
+            {
                 worst_damping = d.min(worst_damping);
                 worst_damped_pole = C64::new(z.re, z.im.abs());
             }
@@ -142,13 +178,19 @@ impl PoleAnalysis {
 
     /// Smallest region margin over the poles (positive: all inside).
     pub fn region_margin(&self, region: &Region) -> f64 {
-        self.poles.iter().map(|z| region.margin(*z)).fold(f64::INFINITY, f64::min)
+        self.poles
+            .iter()
+            .map(|z| region.margin(*z))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// The smallest `rho` (for the region's `r` and `qc`) that holds every pole, and whether
     /// `r` itself holds them.
     pub fn smallest_rho(&self, qc: f64) -> f64 {
-        self.poles.iter().map(|z| (z - C64::new(qc, 0.0)).norm()).fold(0.0, f64::max)
+        self.poles
+            .iter()
+            .map(|z| (z - C64::new(qc, 0.0)).norm())
+            .fold(0.0, f64::max)
     }
 }
 
@@ -161,9 +203,15 @@ pub fn non_integrator_abscissa(c: &Controller) -> Result<f64> {
     if c.has_integral_structure() {
         // eig(F) = {0 (n times)} ∪ eig(F~) with F~ the lower-right block
         let ft = c.f.view((n, n), (q - n, q - n)).into_owned();
-        Ok(crate::linalg::eigenvalues(&ft)?.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
+        Ok(crate::linalg::eigenvalues(&ft)?
+            .iter()
+            .map(|z| z.re)
+            .fold(f64::NEG_INFINITY, f64::max))
     } else {
-        Ok(c.poles()?.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
+        Ok(c.poles()?
+            .iter()
+            .map(|z| z.re)
+            .fold(f64::NEG_INFINITY, f64::max))
     }
 }
 
@@ -195,9 +243,16 @@ mod tests {
 
     #[test]
     fn bad_region_is_rejected_with_field() {
-        let e = Region::new(28.0, 5.0, 1.0, "f.yaml", "region").unwrap_err().to_string();
-        assert!(e.contains("f.yaml") && e.contains("region.qc") && e.contains("< 0"), "{e}");
-        let e = Region::new(f64::NAN, -5.0, 1.0, "f.yaml", "region").unwrap_err().to_string();
+        let e = Region::new(28.0, 5.0, 1.0, "f.yaml", "region")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("f.yaml") && e.contains("region.qc") && e.contains("< 0"),
+            "{e}"
+        );
+        let e = Region::new(f64::NAN, -5.0, 1.0, "f.yaml", "region")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("region.r") && e.contains("finite"), "{e}");
     }
 }

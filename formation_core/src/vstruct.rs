@@ -29,7 +29,12 @@ impl Default for Quat {
 
 impl Quat {
     /// The identity rotation.
-    pub const IDENTITY: Quat = Quat { x: 0.0, y: 0.0, z: 0.0, w: 1.0 };
+    pub const IDENTITY: Quat = Quat {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 1.0,
+    };
 
     /// Rotation of `angle` radians about a unit `axis`.
     pub fn from_axis_angle(axis: &Vector3<f64>, angle: f64) -> Quat {
@@ -39,7 +44,12 @@ impl Quat {
         }
         let (s, c) = (0.5 * angle).sin_cos();
         let a = axis / n * s;
-        Quat { x: a.x, y: a.y, z: a.z, w: c }
+        Quat {
+            x: a.x,
+            y: a.y,
+            z: a.z,
+            w: c,
+        }
     }
 
     /// Hamilton product `self (x) other`.
@@ -62,7 +72,12 @@ impl Quat {
     /// Normalised copy.
     pub fn normalized(&self) -> Quat {
         let n = self.norm();
-        Quat { x: self.x / n, y: self.y / n, z: self.z / n, w: self.w / n }
+        Quat {
+            x: self.x / n,
+            y: self.y / n,
+            z: self.z / n,
+            w: self.w / n,
+        }
     }
 
     /// Rotation matrix `R(q)` (active rotation of vectors expressed in `world`).
@@ -84,8 +99,19 @@ impl Quat {
 
     /// Kinematics (3): `q' = 1/2 Omega^q(omega) q = 1/2 (omega, 0) (x) q`.
     pub fn derivative(&self, omega: &Vector3<f64>) -> Quat {
-        let p = Quat { x: omega.x, y: omega.y, z: omega.z, w: 0.0 }.mul(self);
-        Quat { x: 0.5 * p.x, y: 0.5 * p.y, z: 0.5 * p.z, w: 0.5 * p.w }
+        let p = Quat {
+            x: omega.x,
+            y: omega.y,
+            z: omega.z,
+            w: 0.0,
+        }
+        .mul(self);
+        Quat {
+            x: 0.5 * p.x,
+            y: 0.5 * p.y,
+            z: 0.5 * p.z,
+            w: 0.5 * p.w,
+        }
     }
 
     /// Finite components?
@@ -129,14 +155,22 @@ impl VirtualStructure {
         let scale = self.omega.norm() * tau.norm();
         if cross <= 1e-12 * scale.max(f64::MIN_POSITIVE) || scale == 0.0 {
             // Fixed axis u: rotation angle = |omega| dt + 1/2 |tau| dt^2 along u (signed).
-            let axis = if self.omega.norm() > 0.0 { self.omega.normalize() } else if tau.norm() > 0.0 {
+            let axis = if self.omega.norm() > 0.0 {
+                self.omega.normalize()
+            } else if tau.norm() > 0.0 {
                 tau.normalize()
             } else {
-                return VirtualStructure { q: self.q, omega: omega_next };
+                return VirtualStructure {
+                    q: self.q,
+                    omega: omega_next,
+                };
             };
             let angle = self.omega.dot(&axis) * dt + 0.5 * tau.dot(&axis) * dt * dt;
             let dq = Quat::from_axis_angle(&axis, angle);
-            return VirtualStructure { q: dq.mul(&self.q).normalized(), omega: omega_next };
+            return VirtualStructure {
+                q: dq.mul(&self.q).normalized(),
+                omega: omega_next,
+            };
         }
         let sub = 8;
         let h = dt / sub as f64;
@@ -160,7 +194,10 @@ impl VirtualStructure {
             q = next.normalized();
             w += tau * h;
         }
-        VirtualStructure { q, omega: omega_next }
+        VirtualStructure {
+            q,
+            omega: omega_next,
+        }
     }
 
     /// Reference (7)-(9) for an agent whose constant offset from the steering point is
@@ -207,8 +244,18 @@ mod tests {
         let q = Quat::from_axis_angle(&Vector3::new(0.3, -0.5, 0.8), 0.7);
         let omega = Vector3::new(0.4, -1.1, 0.6);
         let h = 1e-5;
-        let qp = Quat { x: q.x + h * q.derivative(&omega).x, y: q.y + h * q.derivative(&omega).y, z: q.z + h * q.derivative(&omega).z, w: q.w + h * q.derivative(&omega).w };
-        let qm = Quat { x: q.x - h * q.derivative(&omega).x, y: q.y - h * q.derivative(&omega).y, z: q.z - h * q.derivative(&omega).z, w: q.w - h * q.derivative(&omega).w };
+        let qp = Quat {
+            x: q.x + h * q.derivative(&omega).x,
+            y: q.y + h * q.derivative(&omega).y,
+            z: q.z + h * q.derivative(&omega).z,
+            w: q.w + h * q.derivative(&omega).w,
+        };
+        let qm = Quat {
+            x: q.x - h * q.derivative(&omega).x,
+            y: q.y - h * q.derivative(&omega).y,
+            z: q.z - h * q.derivative(&omega).z,
+            w: q.w - h * q.derivative(&omega).w,
+        };
         let rdot = (qp.rotation() - qm.rotation()) / (2.0 * h);
         let want = skew(&omega) * q.rotation();
         assert!((rdot - want).norm() < 1e-7, "{rdot} vs {want}");
@@ -230,7 +277,10 @@ mod tests {
 
     #[test]
     fn general_step_agrees_with_fine_integration() {
-        let vs0 = VirtualStructure { q: Quat::from_axis_angle(&Vector3::x(), 0.3), omega: Vector3::new(0.5, 0.1, -0.2) };
+        let vs0 = VirtualStructure {
+            q: Quat::from_axis_angle(&Vector3::x(), 0.3),
+            omega: Vector3::new(0.5, 0.1, -0.2),
+        };
         let tau = Vector3::new(-0.3, 0.7, 0.4);
         let coarse = vs0.step(&tau, 0.1);
         let mut fine = vs0;
@@ -246,7 +296,10 @@ mod tests {
         // d/dt of position equals velocity, d/dt of velocity equals acceleration (1e-6).
         let shape = Vector3::new(1.0, -1.0, 0.5);
         let tau = Vector3::new(0.0, 0.0, 0.3);
-        let vs = VirtualStructure { q: Quat::from_axis_angle(&Vector3::z(), 0.4), omega: Vector3::new(0.0, 0.0, 0.7) };
+        let vs = VirtualStructure {
+            q: Quat::from_axis_angle(&Vector3::z(), 0.4),
+            omega: Vector3::new(0.0, 0.0, 0.7),
+        };
         let h = 1e-5;
         let a = vs.step(&tau, h).reference(&shape, &tau);
         let b = vs.step(&tau, -h).reference(&shape, &tau);

@@ -153,9 +153,9 @@ pub fn find_message_type(name: &str) -> Option<&'static MessageTypeInfo> {
     MESSAGE_TYPES.iter().find(|info| {
         info.type_name == name
             || info.dds_type_name == name
-            || name.split_once('/').is_some_and(|(package, rest)| {
-                package == info.package && rest == info.name
-            })
+            || name
+                .split_once('/')
+                .is_some_and(|(package, rest)| package == info.package && rest == info.name)
     })
 }
 
@@ -335,7 +335,9 @@ mod fixed_array {
         tuple.end()
     }
 
-    pub(crate) fn deserialize<'de, D, T, const N: usize>(deserializer: D) -> Result<[T; N], D::Error>
+    pub(crate) fn deserialize<'de, D, T, const N: usize>(
+        deserializer: D,
+    ) -> Result<[T; N], D::Error>
     where
         D: Deserializer<'de>,
         T: Deserialize<'de> + Copy + Default,
@@ -536,7 +538,10 @@ pub mod std_msgs {
     impl Header {
         /// A header with the given stamp and frame.
         pub fn new(stamp: Time, frame_id: impl Into<String>) -> Self {
-            Self { stamp, frame_id: frame_id.into() }
+            Self {
+                stamp,
+                frame_id: frame_id.into(),
+            }
         }
 
         /// A header in the [`crate::WORLD_FRAME`].
@@ -601,7 +606,11 @@ pub mod geometry_msgs {
         ($ty:ident) => {
             impl $ty {
                 /// All components zero.
-                pub const ZERO: Self = Self { x: 0.0, y: 0.0, z: 0.0 };
+                pub const ZERO: Self = Self {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                };
 
                 /// From components.
                 pub const fn new(x: f64, y: f64, z: f64) -> Self {
@@ -660,7 +669,12 @@ pub mod geometry_msgs {
 
     impl Quaternion {
         /// The identity rotation (0, 0, 0, 1).
-        pub const IDENTITY: Self = Self { x: 0.0, y: 0.0, z: 0.0, w: 1.0 };
+        pub const IDENTITY: Self = Self {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        };
 
         /// From components, scalar last.
         pub const fn new(x: f64, y: f64, z: f64, w: f64) -> Self {
@@ -724,7 +738,10 @@ pub mod geometry_msgs {
 
     impl Default for PoseWithCovariance {
         fn default() -> Self {
-            Self { pose: Pose::default(), covariance: [0.0; 36] }
+            Self {
+                pose: Pose::default(),
+                covariance: [0.0; 36],
+            }
         }
     }
 
@@ -776,7 +793,10 @@ pub mod geometry_msgs {
 
     impl Default for TwistWithCovariance {
         fn default() -> Self {
-            Self { twist: Twist::default(), covariance: [0.0; 36] }
+            Self {
+                twist: Twist::default(),
+                covariance: [0.0; 36],
+            }
         }
     }
 
@@ -1211,15 +1231,30 @@ mod tests {
     #[test]
     fn time_from_secs_follows_ros_convention() {
         assert_eq!(Time::try_from_secs_f64(0.0), Some(Time::new(0, 0)));
-        assert_eq!(Time::try_from_secs_f64(1.7), Some(Time::new(1, 700_000_000)));
+        assert_eq!(
+            Time::try_from_secs_f64(1.7),
+            Some(Time::new(1, 700_000_000))
+        );
         // ROS: -1.7 s is {sec: -2, nanosec: 3e8}.
-        assert_eq!(Time::try_from_secs_f64(-1.7), Some(Time::new(-2, 300_000_000)));
+        assert_eq!(
+            Time::try_from_secs_f64(-1.7),
+            Some(Time::new(-2, 300_000_000))
+        );
         assert_eq!(Time::try_from_secs_f64(-0.0), Some(Time::ZERO));
-        assert_eq!(Time::try_from_secs_f64(-1e-9), Some(Time::new(-1, 999_999_999)));
+        assert_eq!(
+            Time::try_from_secs_f64(-1e-9),
+            Some(Time::new(-1, 999_999_999))
+        );
         assert_eq!(Time::try_from_secs_f64(1e-9), Some(Time::new(0, 1)));
         // Rounds to the nearest nanosecond, carrying into the seconds.
-        assert_eq!(Time::try_from_secs_f64(2.999_999_999_9), Some(Time::new(3, 0)));
-        assert_eq!(Time::try_from_secs_f64(-2.000_000_000_1), Some(Time::new(-2, 0)));
+        assert_eq!(
+            Time::try_from_secs_f64(2.999_999_999_9),
+            Some(Time::new(3, 0))
+        );
+        assert_eq!(
+            Time::try_from_secs_f64(-2.000_000_000_1),
+            Some(Time::new(-2, 0))
+        );
         assert_eq!(Time::try_from_secs_f64(0.4e-9), Some(Time::ZERO));
         assert_eq!(Time::try_from_secs_f64(0.6e-9), Some(Time::new(0, 1)));
     }
@@ -1241,7 +1276,10 @@ mod tests {
         assert_eq!(Time::try_from_secs_f64(2_147_483_648.0), None);
         assert_eq!(Time::try_from_secs_f64(-2_147_483_648.5), None);
         assert_eq!(Time::try_from_secs_f64(-2_147_483_648.0), Some(Time::MIN));
-        assert_eq!(Time::try_from_secs_f64(2_147_483_647.5), Some(Time::new(i32::MAX, 500_000_000)));
+        assert_eq!(
+            Time::try_from_secs_f64(2_147_483_647.5),
+            Some(Time::new(i32::MAX, 500_000_000))
+        );
 
         assert_eq!(Time::from_secs_f64(f64::NAN), Time::ZERO);
         assert_eq!(Time::from_secs_f64(f64::INFINITY), Time::MAX);
@@ -1253,7 +1291,15 @@ mod tests {
 
     #[test]
     fn nanos_round_trip() {
-        for nanos in [0_i64, 1, -1, 999_999_999, 1_000_000_000, -1_000_000_001, 1_234_567_890_123] {
+        for nanos in [
+            0_i64,
+            1,
+            -1,
+            999_999_999,
+            1_000_000_000,
+            -1_000_000_001,
+            1_234_567_890_123,
+        ] {
             let time = Time::from_nanos(nanos).unwrap();
             assert!(time.is_normalized());
             assert_eq!(time.to_nanos(), nanos);
@@ -1282,13 +1328,21 @@ mod tests {
         for _ in 0..200_000 {
             let r = next();
             // Mix magnitudes: uniform over the full range and small values.
-            let magnitude = if r & 1 == 0 { limit } else { 1_000_000_000 * (1 + (r >> 60) as i64) };
+            let magnitude = if r & 1 == 0 {
+                limit
+            } else {
+                1_000_000_000 * (1 + (r >> 60) as i64)
+            };
             cases.push(((r >> 1) % (2 * magnitude as u64)) as i64 - magnitude);
         }
         for nanos in cases {
             let time = Time::from_nanos(nanos).unwrap();
             let secs = time.to_secs_f64();
-            assert_eq!(Time::try_from_secs_f64(secs), Some(time), "nanos {nanos}, secs {secs}");
+            assert_eq!(
+                Time::try_from_secs_f64(secs),
+                Some(time),
+                "nanos {nanos}, secs {secs}"
+            );
             let duration = Duration::from_nanos(nanos).unwrap();
             assert_eq!(Duration::from_secs_f64(duration.to_secs_f64()), duration);
         }
@@ -1309,20 +1363,45 @@ mod tests {
     fn type_names() {
         assert_eq!(Vector3::TYPE_NAME, "geometry_msgs/msg/Vector3");
         assert_eq!(Vector3::DDS_TYPE_NAME, "geometry_msgs::msg::dds_::Vector3_");
-        assert_eq!(SteeringCommand::TYPE_NAME, "formation_msgs/msg/SteeringCommand");
-        assert_eq!(SteeringCommand::DDS_TYPE_NAME, "formation_msgs::msg::dds_::SteeringCommand_");
+        assert_eq!(
+            SteeringCommand::TYPE_NAME,
+            "formation_msgs/msg/SteeringCommand"
+        );
+        assert_eq!(
+            SteeringCommand::DDS_TYPE_NAME,
+            "formation_msgs::msg::dds_::SteeringCommand_"
+        );
         assert_eq!(Clock::DDS_TYPE_NAME, "rosgraph_msgs::msg::dds_::Clock_");
         assert_eq!(Log::TYPE_NAME, "rcl_interfaces/msg/Log");
 
         let names: HashSet<&str> = MESSAGE_TYPES.iter().map(|info| info.type_name).collect();
-        assert_eq!(names.len(), MESSAGE_TYPES.len(), "duplicate type in MESSAGE_TYPES");
+        assert_eq!(
+            names.len(),
+            MESSAGE_TYPES.len(),
+            "duplicate type in MESSAGE_TYPES"
+        );
         for info in MESSAGE_TYPES {
-            assert_eq!(info.type_name, format!("{}/msg/{}", info.package, info.name));
-            assert_eq!(info.dds_type_name, format!("{}::msg::dds_::{}_", info.package, info.name));
+            assert_eq!(
+                info.type_name,
+                format!("{}/msg/{}", info.package, info.name)
+            );
+            assert_eq!(
+                info.dds_type_name,
+                format!("{}::msg::dds_::{}_", info.package, info.name)
+            );
         }
-        assert_eq!(find_message_type("nav_msgs/msg/Odometry"), Some(&MessageTypeInfo::of::<Odometry>()));
-        assert_eq!(find_message_type("nav_msgs/Odometry").map(|i| i.name), Some("Odometry"));
-        assert_eq!(find_message_type("std_msgs::msg::dds_::Header_").map(|i| i.name), Some("Header"));
+        assert_eq!(
+            find_message_type("nav_msgs/msg/Odometry"),
+            Some(&MessageTypeInfo::of::<Odometry>())
+        );
+        assert_eq!(
+            find_message_type("nav_msgs/Odometry").map(|i| i.name),
+            Some("Odometry")
+        );
+        assert_eq!(
+            find_message_type("std_msgs::msg::dds_::Header_").map(|i| i.name),
+            Some("Header")
+        );
         assert_eq!(find_message_type("nav_msgs/msg/Path"), None);
         assert_eq!(find_message_type("Odometry"), None);
     }
@@ -1343,8 +1422,10 @@ mod tests {
             ("geometry_msgs/Quaternion", "orientation"),
             ("geometry_msgs/Vector3", "angular_velocity"),
         ];
-        let expected: Vec<(String, String)> =
-            expected.iter().map(|(t, n)| (t.to_string(), n.to_string())).collect();
+        let expected: Vec<(String, String)> = expected
+            .iter()
+            .map(|(t, n)| (t.to_string(), n.to_string()))
+            .collect();
         assert_eq!(fields, expected);
     }
 
@@ -1371,7 +1452,13 @@ mod tests {
             .map(|(ty, _)| ty.split('[').next().unwrap_or(ty))
             .map(|ty| ty.split("<=").next().unwrap_or(ty))
             .filter(|ty| !PRIMITIVES.contains(ty))
-            .map(|ty| if ty.contains('/') { ty.to_owned() } else { format!("{package}/{ty}") })
+            .map(|ty| {
+                if ty.contains('/') {
+                    ty.to_owned()
+                } else {
+                    format!("{package}/{ty}")
+                }
+            })
             .collect()
     }
 
@@ -1402,11 +1489,15 @@ mod tests {
         for info in MESSAGE_TYPES {
             let expected = rosbag2_definition(info);
             assert_eq!(
-                info.definition, expected,
+                info.definition,
+                expected,
                 "{}: DEFINITION differs from the rosbag2 construction; the MSG: lines should \
                  be {:?}",
                 info.type_name,
-                expected.lines().filter(|l| l.starts_with("MSG: ")).collect::<Vec<_>>()
+                expected
+                    .lines()
+                    .filter(|l| l.starts_with("MSG: "))
+                    .collect::<Vec<_>>()
             );
         }
     }
@@ -1419,8 +1510,10 @@ mod tests {
             assert!(info.definition.starts_with(info.msg_text));
             assert!(info.msg_text.ends_with('\n'), "{}", info.type_name);
             // Every section of the definition names a known type once, never the root.
-            let sections: Vec<&str> =
-                info.definition.split(&format!("\n{DEFINITION_DELIMITER}\n")).collect();
+            let sections: Vec<&str> = info
+                .definition
+                .split(&format!("\n{DEFINITION_DELIMITER}\n"))
+                .collect();
             let mut seen = HashSet::new();
             for section in &sections[1..] {
                 let (header, body) = section.split_once('\n').expect("MSG: line");
@@ -1428,7 +1521,12 @@ mod tests {
                 let dep = find_message_type(name).expect("known dependency");
                 assert_eq!(body, dep.msg_text);
                 assert_ne!(dep.type_name, info.type_name);
-                assert!(seen.insert(name), "{} listed twice in {}", name, info.type_name);
+                assert!(
+                    seen.insert(name),
+                    "{} listed twice in {}",
+                    name,
+                    info.type_name
+                );
             }
             // All transitive dependencies are there.
             let mut needed = dependencies(info.msg_text, info.package);
@@ -1567,7 +1665,10 @@ mod tests {
             .filter_map(|line| line.strip_prefix("byte "))
             .map(|rest| rest.split_once('=').unwrap().1.parse().unwrap())
             .collect();
-        assert_eq!(levels, [Log::DEBUG, Log::INFO, Log::WARN, Log::ERROR, Log::FATAL]);
+        assert_eq!(
+            levels,
+            [Log::DEBUG, Log::INFO, Log::WARN, Log::ERROR, Log::FATAL]
+        );
     }
 
     // ---- Helpers -----------------------------------------------------------------------
@@ -1601,7 +1702,10 @@ mod tests {
         let mut accel = AccelStamped::default();
         accel.accel.angular.y = f64::NAN;
         assert!(!accel.is_finite());
-        assert_eq!(<[f64; 3]>::from(Vector3::from([1.0, 2.0, 3.0])), [1.0, 2.0, 3.0]);
+        assert_eq!(
+            <[f64; 3]>::from(Vector3::from([1.0, 2.0, 3.0])),
+            [1.0, 2.0, 3.0]
+        );
     }
 
     #[test]

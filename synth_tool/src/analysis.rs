@@ -158,7 +158,11 @@ pub fn analyze(
         controller_non_integrator_abscissa: formation_core::poles::non_integrator_abscissa(c)?,
         formulation_agreement: agreement,
         regions: regions_out,
-        transfer_function: if c.dof() == 1 { c.transfer_function().ok() } else { None },
+        transfer_function: if c.dof() == 1 {
+            c.transfer_function().ok()
+        } else {
+            None
+        },
         graph_fingerprint: formation.graph.fingerprint(),
         fingerprint_matches: fingerprint.map(|f| f == formation.graph.fingerprint()),
         sampled,
@@ -197,37 +201,109 @@ pub fn render_text(r: &AnalysisReport) -> String {
         if p[1] == 0.0 {
             format!("{:.4}", p[0])
         } else {
-            format!("{:.4} {} {:.4}i", p[0], if p[1] < 0.0 { '-' } else { '+' }, p[1].abs())
+            format!(
+                "{:.4} {} {:.4}i",
+                p[0],
+                if p[1] < 0.0 { '-' } else { '+' },
+                p[1].abs()
+            )
         }
     };
-    let _ = writeln!(s, "formation: N = {} agents, dof = {}, graph fingerprint {}", r.agents, r.dof, r.graph_fingerprint);
-    let _ = writeln!(s, "gamma: {:?}", r.gamma.iter().map(|x| (x * 1e6).round() / 1e6).collect::<Vec<_>>());
-    let _ = writeln!(s, "Laplacian eigenvalues: {}", r.laplacian_eigenvalues.iter().map(fmtc).collect::<Vec<_>>().join(", "));
-    let _ = writeln!(s, "controller: order q = {}, design {}{}", r.order, r.design, if r.design == "per_axis" { " (poles below are one axis'; every axis has the same)" } else { "" });
+    let _ = writeln!(
+        s,
+        "formation: N = {} agents, dof = {}, graph fingerprint {}",
+        r.agents, r.dof, r.graph_fingerprint
+    );
+    let _ = writeln!(
+        s,
+        "gamma: {:?}",
+        r.gamma
+            .iter()
+            .map(|x| (x * 1e6).round() / 1e6)
+            .collect::<Vec<_>>()
+    );
+    let _ = writeln!(
+        s,
+        "Laplacian eigenvalues: {}",
+        r.laplacian_eigenvalues
+            .iter()
+            .map(fmtc)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "controller: order q = {}, design {}{}",
+        r.order,
+        r.design,
+        if r.design == "per_axis" {
+            " (poles below are one axis'; every axis has the same)"
+        } else {
+            ""
+        }
+    );
     if let Some((num, den)) = &r.transfer_function {
-        let round = |v: &[f64]| v.iter().map(|x| (x * 1e4).round() / 1e4 + 0.0).collect::<Vec<_>>();
-        let _ = writeln!(s, "  transfer function: num {:?} / den {:?}", round(num), round(den));
+        let round = |v: &[f64]| {
+            v.iter()
+                .map(|x| (x * 1e4).round() / 1e4 + 0.0)
+                .collect::<Vec<_>>()
+        };
+        let _ = writeln!(
+            s,
+            "  transfer function: num {:?} / den {:?}",
+            round(num),
+            round(den)
+        );
     }
-    let _ = writeln!(s, "  eig(F): {}", r.controller_poles.iter().map(fmtc).collect::<Vec<_>>().join(", "));
+    let _ = writeln!(
+        s,
+        "  eig(F): {}",
+        r.controller_poles
+            .iter()
+            .map(fmtc)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     let _ = writeln!(
         s,
         "  eig(F) apart from the integrator: max real part {:.4} ({})",
         r.controller_non_integrator_abscissa,
-        if r.controller_non_integrator_abscissa < 0.0 { "stable: a gamma-average of controller states decays" } else { "NOT stable: a nonzero gamma-average of controller states would drift the steering point" }
+        if r.controller_non_integrator_abscissa < 0.0 {
+            "stable: a gamma-average of controller states decays"
+        } else {
+            "NOT stable: a nonzero gamma-average of controller states would drift the steering point"
+        }
     );
     let _ = writeln!(s, "formation poles ({}):", r.formation_pole_count);
     for p in &r.poles {
         let m = (p[0] * p[0] + p[1] * p[1]).sqrt();
         let real = p[1].abs() <= 1e-7 * m.max(1.0);
         if real || p[1] > 0.0 {
-            let shown = if real { format!("{:.4}", p[0]) } else { format!("{:.4} +/- {:.4}i", p[0], p[1]) };
-            let _ = writeln!(s, "  {shown:>26}   |z| = {m:8.4}  damping {:.4}", if m > 0.0 { -p[0] / m } else { 0.0 });
+            let shown = if real {
+                format!("{:.4}", p[0])
+            } else {
+                format!("{:.4} +/- {:.4}i", p[0], p[1])
+            };
+            let _ = writeln!(
+                s,
+                "  {shown:>26}   |z| = {m:8.4}  damping {:.4}",
+                if m > 0.0 { -p[0] / m } else { 0.0 }
+            );
         }
     }
     let _ = writeln!(s, "dominant pole real part: {:.4}", r.dominant_pole_real);
-    let _ = writeln!(s, "worst damping: {:.4} (at {})", r.worst_damping, fmtc(&r.worst_damped_pole));
+    let _ = writeln!(
+        s,
+        "worst damping: {:.4} (at {})",
+        r.worst_damping,
+        fmtc(&r.worst_damped_pole)
+    );
     let _ = writeln!(s, "largest modulus: {:.4}", r.max_modulus);
-    let _ = writeln!(s, "modal vs reduced realization: poles agree to {:.2e}", r.formulation_agreement);
+    let _ = writeln!(
+        s,
+        "modal vs reduced realization: poles agree to {:.2e}",
+        r.formulation_agreement
+    );
     for reg in &r.regions {
         let _ = writeln!(
             s,
@@ -237,12 +313,24 @@ pub fn render_text(r: &AnalysisReport) -> String {
             reg.qc,
             reg.rho,
             reg.sigma,
-            if reg.contains_all { "all poles inside" } else { "NOT all poles inside" },
+            if reg.contains_all {
+                "all poles inside"
+            } else {
+                "NOT all poles inside"
+            },
             reg.margin
         );
     }
     if let Some(m) = r.fingerprint_matches {
-        let _ = writeln!(s, "gains' graph fingerprint: {}", if m { "matches" } else { "DIFFERS (gains designed for another graph)" });
+        let _ = writeln!(
+            s,
+            "gains' graph fingerprint: {}",
+            if m {
+                "matches"
+            } else {
+                "DIFFERS (gains designed for another graph)"
+            }
+        );
     }
     if let Some(sd) = &r.sampled {
         let _ = writeln!(

@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use formation_core::{Formation, Gains, Region};
 
 #[derive(Parser)]
-#[command(name = "synth_tool", version, about = "Pole-region analysis and CCL synthesis of the shared formation controller")]
+#[command(
+    name = "synth_tool",
+    version,
+    about = "Pole-region analysis and CCL synthesis of the shared formation controller"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -37,7 +41,10 @@ fn read(path: &Path) -> Result<String> {
 }
 
 fn load_formation(path: &Path) -> Result<Formation> {
-    Ok(Formation::from_yaml_str(&read(path)?, &path.display().to_string())?)
+    Ok(Formation::from_yaml_str(
+        &read(path)?,
+        &path.display().to_string(),
+    )?)
 }
 
 fn main() {
@@ -50,7 +57,12 @@ fn main() {
 fn run() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Analyze { config, gains, json, dt } => {
+        Cmd::Analyze {
+            config,
+            gains,
+            json,
+            dt,
+        } => {
             let formation = load_formation(&config)?;
             let mut regions: Vec<(String, Region)> = Vec::new();
             let (controller, fingerprint) = match &gains {
@@ -58,13 +70,19 @@ fn run() -> Result<()> {
                     let gains = Gains::from_yaml_str(&read(g)?, &g.display().to_string())?;
                     gains.check_dimensions(&formation)?;
                     if let Some(r) = gains.meta.region {
-                        regions.push(("gains".into(), Region::new(r.r, r.qc, r.rho, &gains.source, "design.region")?));
+                        regions.push((
+                            "gains".into(),
+                            Region::new(r.r, r.qc, r.rho, &gains.source, "design.region")?,
+                        ));
                     }
                     (gains.controller, gains.meta.graph_fingerprint)
                 }
                 None => {
                     let c = formation.initial_controller.clone().with_context(|| {
-                        format!("{}: no --gains given and the formation has no `initial_controller`", config.display())
+                        format!(
+                            "{}: no --gains given and the formation has no `initial_controller`",
+                            config.display()
+                        )
                     })?;
                     (c, None)
                 }
@@ -75,7 +93,13 @@ fn run() -> Result<()> {
             if let Some(dt) = dt {
                 anyhow::ensure!(dt.is_finite() && dt > 0.0, "--dt must be > 0, got {dt}");
             }
-            let report = synth_tool::analysis::analyze(&formation, &controller, &regions, fingerprint.as_deref(), dt)?;
+            let report = synth_tool::analysis::analyze(
+                &formation,
+                &controller,
+                &regions,
+                fingerprint.as_deref(),
+                dt,
+            )?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

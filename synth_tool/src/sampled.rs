@@ -29,9 +29,12 @@ pub fn sampled_poles(model: &FormationModel, c: &Controller, dt: f64) -> Result<
                 u.view_mut((0, 2 * n), (n, q)).copy_from(&c.k);
             }
             if full {
-                a.view_mut((0, 0), (n, n)).copy_from(&DMatrix::identity(n, n));
-                a.view_mut((0, n), (n, n)).copy_from(&(DMatrix::identity(n, n) * dt));
-                a.view_mut((n, n), (n, n)).copy_from(&DMatrix::identity(n, n));
+                a.view_mut((0, 0), (n, n))
+                    .copy_from(&DMatrix::identity(n, n));
+                a.view_mut((0, n), (n, n))
+                    .copy_from(&(DMatrix::identity(n, n) * dt));
+                a.view_mut((n, n), (n, n))
+                    .copy_from(&DMatrix::identity(n, n));
                 a.view_mut((2 * n, 2 * n), (q, q)).copy_from(&d.phi);
             }
             let top = &u * (0.5 * dt * dt);
@@ -81,10 +84,21 @@ mod tests {
         let w = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0]);
         let g = SensingGraph::new(w, "t").unwrap();
         let model = FormationModel::new(&g).unwrap();
-        let c = formation_core::lti::controller_from_tf(&[-84.88, -86.5776, -35.6496], &[1.0, 10.2, 41.61, 0.0], "t").unwrap();
+        let c = formation_core::lti::controller_from_tf(
+            &[-84.88, -86.5776, -35.6496],
+            &[1.0, 10.2, 41.61, 0.0],
+            "t",
+        )
+        .unwrap();
         let cont = model.formation_poles(&c).unwrap();
-        let e1 = crate::analysis::max_matching_distance(&cont, &sampled_poles(&model, &c, 1e-3).unwrap());
-        let e2 = crate::analysis::max_matching_distance(&cont, &sampled_poles(&model, &c, 1e-4).unwrap());
+        let e1 = crate::analysis::max_matching_distance(
+            &cont,
+            &sampled_poles(&model, &c, 1e-3).unwrap(),
+        );
+        let e2 = crate::analysis::max_matching_distance(
+            &cont,
+            &sampled_poles(&model, &c, 1e-4).unwrap(),
+        );
         assert!(e2 < e1 && e2 < 1e-2, "{e1} {e2}");
     }
 }

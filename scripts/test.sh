@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The project's whole test suite: formatting, lints, unit/property/integration tests and the
+# interop checks. Installs what it needs itself (scripts/setup.sh). Exit status is the verdict.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+
+echo "== cargo fmt --check"
+cargo fmt --all --check
+
+echo "== cargo clippy (all targets, -D warnings)"
+cargo clippy --release --workspace --all-targets -q -- -D warnings
+
+echo "== cargo test (release)"
+cargo test --release --workspace 2>&1 | tee target/cargo-test.log
+# the log's summary lines: fail if any test binary reported failures (tee hides the status)
+if grep -q "^test result: FAILED" target/cargo-test.log; then exit 1; fi
+
+if [ -x tests/cdr_interop/run.sh ]; then
+  echo "== CDR interop against rosbags (independent encoder)"
+  bash tests/cdr_interop/run.sh
+fi
+echo "== all tests passed"

@@ -1,0 +1,63 @@
+//! Helpers shared by synth_tool's integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// Workspace root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The project's shared folder (beside the repository, or `$FORMATION_SHARED_DIR`). Tests that
+/// need it fail loudly when it is missing: the paper's reference numbers are facts they check.
+pub fn shared() -> PathBuf {
+    let p = std::env::var("FORMATION_SHARED_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| root().join("../shared"));
+    assert!(
+        p.join("reference/paper_case.yaml").exists(),
+        "shared reference not found at {} (set FORMATION_SHARED_DIR)",
+        p.display()
+    );
+    p
+}
+
+/// The paper's reference numbers.
+pub fn reference() -> serde_yaml::Value {
+    let text = std::fs::read_to_string(shared().join("reference/paper_case.yaml")).unwrap();
+    serde_yaml::from_str(&text).unwrap()
+}
+
+/// Runs synth_tool with arguments (paths relative to the workspace root).
+pub fn synth_tool(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_synth_tool"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run synth_tool")
+}
+
+/// Runs synth_tool and parses its stdout as JSON, asserting success.
+pub fn synth_tool_json(args: &[&str]) -> serde_json::Value {
+    let out = synth_tool(args);
+    assert!(
+        out.status.success(),
+        "synth_tool {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+/// A fresh temporary directory under target/.
+pub fn tempdir(name: &str) -> PathBuf {
+    let d = root()
+        .join("target/test-tmp")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
