@@ -47,6 +47,23 @@
 //! The only custom type, [`SteeringCommand`], is defined by
 //! `msgs/ros/formation_msgs/msg/SteeringCommand.msg`, a colcon-buildable ROS 2 interface
 //! package; its text is included here verbatim.
+//!
+//! # Example
+//!
+//! ```
+//! use formation_msgs::{Header, RosMessage, Time, Vector3, Vector3Stamped};
+//!
+//! let delta = Vector3Stamped {
+//!     header: Header::world(Time::from_secs_f64(-1.7)),
+//!     vector: Vector3::new(1.0, -0.5, 0.0),
+//! };
+//! assert_eq!(delta.header.stamp, Time::new(-2, 300_000_000)); // ROS convention
+//! assert_eq!(delta.header.stamp.to_secs_f64(), -1.7);
+//! assert!(delta.vector.is_finite());
+//! assert_eq!(Vector3Stamped::TYPE_NAME, "geometry_msgs/msg/Vector3Stamped");
+//! assert_eq!(Vector3Stamped::DDS_TYPE_NAME, "geometry_msgs::msg::dds_::Vector3Stamped_");
+//! assert!(Vector3Stamped::DEFINITION.contains("\nMSG: std_msgs/Header\n"));
+//! ```
 #![deny(missing_docs)]
 
 use serde::{de::DeserializeOwned, Serialize};
@@ -462,7 +479,7 @@ macro_rules! sec_nanosec_impl {
                              `sec`). `None` for NaN, infinities and values outside `int32` \
                              seconds.\n\nExact on the nanosecond grid: for every value `t` \
                              with |t| < 2^23 s (about 97 days), \
-                             `from_secs_f64(t.to_secs_f64()) == Some(t)`.")]
+                             `try_from_secs_f64(t.to_secs_f64()) == Some(t)`.")]
             pub fn try_from_secs_f64(secs: f64) -> Option<Self> {
                 $crate::sec_nanosec::from_secs_f64(secs).map(|(sec, nanosec)| Self { sec, nanosec })
             }

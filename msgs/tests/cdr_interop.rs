@@ -143,7 +143,7 @@ fn header(sec: i32, nanosec: u32, frame_id: &str) -> Header {
 
 fn pose() -> Pose {
     Pose {
-        position: Point::new(10.0, -0.5, 3.141592653589793),
+        position: Point::new(10.0, -0.5, std::f64::consts::PI),
         orientation: Quaternion::new(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
     }
 }
@@ -232,7 +232,7 @@ fn samples() -> Vec<Sample> {
         sample("long_frame", header(-1, 999_999_999, "agent_1/base_link")),
         sample("basic", ColorRGBA::new(0.125, 0.5, 0.75, 1.0)),
         sample("basic", Vector3::new(1.5, -2.25, 0.001)),
-        sample("basic", Point::new(10.0, -0.5, 3.141592653589793)),
+        sample("basic", Point::new(10.0, -0.5, std::f64::consts::PI)),
         sample(
             "basic",
             Quaternion::new(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -83,7 +84,7 @@ class Builder:
 
     def pose(self) -> Any:
         return self.t['geometry_msgs/msg/Pose'](
-            position=self.point(10.0, -0.5, 3.141592653589793),
+            position=self.point(10.0, -0.5, math.pi),
             orientation=self.quaternion(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
         )
 
@@ -212,7 +213,7 @@ def samples(b: Builder) -> dict[str, Callable[[], Any]]:
         'std_msgs__msg__Header__long_frame': lambda: b.header(-1, 999_999_999, 'agent_1/base_link'),
         'std_msgs__msg__ColorRGBA__basic': lambda: b.color(0.125, 0.5, 0.75, 1.0),
         'geometry_msgs__msg__Vector3__basic': lambda: b.vector3(1.5, -2.25, 0.001),
-        'geometry_msgs__msg__Point__basic': lambda: b.point(10.0, -0.5, 3.141592653589793),
+        'geometry_msgs__msg__Point__basic': lambda: b.point(10.0, -0.5, math.pi),
         'geometry_msgs__msg__Quaternion__basic': lambda: b.quaternion(
             0.0, 0.0, 0.3826834323650898, 0.9238795325112867
         ),
