@@ -28,13 +28,19 @@ synthesis:
   integral_action: true
   design: per_axis
   formulation: modal
+  # the paper's shaping: tighten rho only (r = 28 and qc = -30 kept), here with growing steps
+  # and bisection on failure, until rho = 29.38 (the paper stopped at 29.54)
   shaping:
     tighten: rho
-    step: 0.005
-    min_step: 0.0005
-    grow: 1.0
+    step: 0.02
+    min_step: 0.001
+    grow: 1.25
     max_iterations: 200
-    ccl_steps: 8
+    ccl_steps: 4
+    target: 29.38
+  refine:
+    enabled: false
+    min_damping: 0.5
   check_dt: 0.01
 scenarios:
   sim1:

@@ -4,6 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# OpenBLAS threads only add system time on the small PSD cones of the SDPs
+export OPENBLAS_NUM_THREADS=1
 
 echo "== cargo fmt --check"
 cargo fmt --all --check

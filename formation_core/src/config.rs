@@ -1156,17 +1156,32 @@ impl Gains {
         }
     }
 
-    /// Serialises gains (with metadata) as YAML.
+    /// Serialises gains (with metadata) as YAML: the controller's matrices one row per line in
+    /// flow style (shortest round-trip decimal of each f64), then the `design:` metadata.
     pub fn to_yaml(controller: &Controller, meta: &GainsMeta) -> Result<String> {
-        let raw = RawGains {
-            controller: RawStateSpace {
-                F: linalg::to_rows(&controller.f),
-                G: linalg::to_rows(&controller.g),
-                K: linalg::to_rows(&controller.k),
-                H: linalg::to_rows(&controller.h),
-            },
-            design: Some(meta.clone()),
-        };
-        serde_yaml::to_string(&raw).map_err(|e| CoreError::numerical("gains YAML", e.to_string()))
+        use std::fmt::Write;
+        let mut out = String::from("controller:\n");
+        for (name, m) in [
+            ("F", &controller.f),
+            ("G", &controller.g),
+            ("K", &controller.k),
+            ("H", &controller.h),
+        ] {
+            let _ = writeln!(out, "  {name}:");
+            for i in 0..m.nrows() {
+                let row: Vec<String> = (0..m.ncols())
+                    .map(|j| format!("{:?}", m[(i, j)] + 0.0))
+                    .collect();
+                let _ = writeln!(out, "    - [{}]", row.join(", "));
+            }
+        }
+        #[derive(Serialize)]
+        struct Meta<'a> {
+            design: &'a GainsMeta,
+        }
+        let meta = serde_yaml::to_string(&Meta { design: meta })
+            .map_err(|e| CoreError::numerical("gains YAML", e.to_string()))?;
+        out.push_str(&meta);
+        Ok(out)
     }
 }

@@ -7,7 +7,14 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod ccl;
+pub mod certify;
 pub mod error;
+pub mod lmi;
+pub mod output;
+pub mod refine;
+pub mod report;
 pub mod sampled;
+pub mod synth;
 
 pub use error::{Result, SynthError};

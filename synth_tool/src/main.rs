@@ -34,6 +34,36 @@ enum Cmd {
         #[arg(long)]
         dt: Option<f64>,
     },
+    /// CCL pole-region synthesis configured by the formation file's `synthesis:` section.
+    Synth {
+        /// Formation YAML with `initial_controller`, `region` and `synthesis`.
+        #[arg(long)]
+        config: PathBuf,
+        /// Gains YAML to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Directory for the Markdown report and SVG figures.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// No progress lines on stderr.
+        #[arg(long)]
+        quiet: bool,
+        /// LMI formulation: `modal` (default of the file) or `full`.
+        #[arg(long)]
+        formulation: Option<String>,
+        /// Run the refinement stage after CCL.
+        #[arg(long)]
+        refine: bool,
+        /// Damping floor kept by the refinement (implies --refine).
+        #[arg(long)]
+        min_damping: Option<f64>,
+        /// Sample time of the sampled-data check (s); default: the file's.
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Also write the run (history, statistics) as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
 }
 
 fn read(path: &Path) -> Result<String> {
@@ -47,7 +77,111 @@ fn load_formation(path: &Path) -> Result<Formation> {
     )?)
 }
 
+fn synth_cmd(
+    config: &Path,
+    out: &Path,
+    report: Option<&Path>,
+    quiet: bool,
+    formulation: Option<&str>,
+    refine: bool,
+    min_damping: Option<f64>,
+    dt: Option<f64>,
+    json: Option<&Path>,
+) -> Result<()> {
+    use formation_core::config::Formulation;
+    let formation = load_formation(config)?;
+    let formulation = match formulation {
+        None => None,
+        Some("modal") => Some(Formulation::Modal),
+        Some("full") => Some(Formulation::Full),
+        Some(other) => anyhow::bail!("--formulation must be `modal` or `full`, got `{other}`"),
+    };
+    if let Some(z) = min_damping {
+        anyhow::ensure!(
+            (0.0..1.0).contains(&z),
+            "--min-damping must be in [0, 1), got {z}"
+        );
+    }
+    if let Some(dt) = dt {
+        anyhow::ensure!(dt.is_finite() && dt > 0.0, "--dt must be > 0, got {dt}");
+    }
+    let ov = synth_tool::synth::Overrides {
+        formulation,
+        refine_min_damping: min_damping,
+        refine,
+        dt,
+    };
+    let mut backend = synth_tool::lmi::Clarabel::default();
+    let mut progress = |it: &synth_tool::ccl::Iteration| {
+        if !quiet {
+            eprintln!(
+                "[{:>3}] {:<6} {:<8} r={:.3} qc={:.4} rho={:.4} sigma={:+.4}  dominant={:+.4} damping={:.4} |z|max={:.3} steps={} t={:.2}s{}",
+                it.iteration,
+                it.stage,
+                if it.accepted { "accepted" } else { "rejected" },
+                it.region[0],
+                it.region[1],
+                it.region[2],
+                it.region[1] + it.region[2],
+                it.dominant_pole_real,
+                it.worst_damping,
+                it.max_modulus,
+                it.ccl_steps,
+                it.elapsed,
+                if it.solver_notes.is_empty() { String::new() } else { format!(" solver: {}", it.solver_notes.join(",")) }
+            );
+        }
+    };
+    let res = synth_tool::synth::synthesize(&formation, &ov, &mut backend, &mut progress)?;
+    let text = synth_tool::output::gains_yaml(&formation, &res)?;
+    std::fs::write(out, text).with_context(|| format!("cannot write {}", out.display()))?;
+    if let Some(j) = json {
+        std::fs::write(
+            j,
+            serde_json::to_string_pretty(&synth_tool::output::run_json(&res))?,
+        )
+        .with_context(|| format!("cannot write {}", j.display()))?;
+    }
+    if let Some(dir) = report {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let model = formation_core::FormationModel::new(&formation.graph)?;
+        let init = formation
+            .initial_controller
+            .clone()
+            .expect("synthesis checked it");
+        let initial = formation_core::PoleAnalysis::new(model.formation_poles(&init)?, &init)?;
+        synth_tool::report::write_report(dir, &formation, &res, &initial)?;
+    }
+    eprintln!("{}", synth_tool::output::summary(&res));
+    if !res.certificate.certified {
+        anyhow::bail!("the final controller could not be certified in {:?}; gains written to {} for inspection", res.certificate.region, out.display());
+    }
+    if let Some(target) = formation.synthesis.as_ref().and_then(|s| s.shaping.target) {
+        if !res.ccl.target_reached && res.refine.is_none() {
+            anyhow::bail!("specification not met: target {target} not reached ({}); best region reached: r = {}, qc = {}, rho = {} (sigma = {:.4}), written to {}", res.ccl.stop_reason, res.region.r(), res.region.qc(), res.region.rho(), res.region.sigma(), out.display());
+        }
+    }
+    Ok(())
+}
+
 fn main() {
+    // OpenBLAS spins a thread pool for the tiny dense products inside Clarabel's PSD cones,
+    // which on this 2-core machine costs more system time than it saves. The variable is read
+    // when the library loads, before main: re-execute once with it set unless the caller chose.
+    if std::env::var_os("OPENBLAS_NUM_THREADS").is_none() {
+        if let Ok(exe) = std::env::current_exe() {
+            let status = std::process::Command::new(exe)
+                .args(std::env::args_os().skip(1))
+                .env("OPENBLAS_NUM_THREADS", "1")
+                .status();
+            match status {
+                Ok(s) => std::process::exit(s.code().unwrap_or(1)),
+                Err(e) => eprintln!(
+                    "synth_tool: warning: could not re-execute with OPENBLAS_NUM_THREADS=1: {e}"
+                ),
+            }
+        }
+    }
     if let Err(e) = run() {
         eprintln!("synth_tool: error: {e:#}");
         std::process::exit(1);
@@ -57,6 +191,27 @@ fn main() {
 fn run() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
+        Cmd::Synth {
+            config,
+            out,
+            report,
+            quiet,
+            formulation,
+            refine,
+            min_damping,
+            dt,
+            json,
+        } => synth_cmd(
+            &config,
+            &out,
+            report.as_deref(),
+            quiet,
+            formulation.as_deref(),
+            refine,
+            min_damping,
+            dt,
+            json.as_deref(),
+        ),
         Cmd::Analyze {
             config,
             gains,

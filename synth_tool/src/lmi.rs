@@ -1,0 +1,597 @@
+//! The LMIs of section 6 as Clarabel SDPs.
+//!
+//! Decision variables: the free entries `theta` of (F, G, K, H) (structure (38) fixed when
+//! integral action is on) and, for every block `b` (a modal block `M(lambda_k)` or the whole
+//! reduced realization) and every disc `l` (`D(0, r)`, `D(qc, rho)`), symmetric `P_bl`, `Q_bl`.
+//!
+//! * (37), scaled: `[[s P, -(A - c I)^T], [-(A - c I), s Q]] - eps I >= 0` with `(c, s) = (0, r)`
+//!   or `(qc, rho)`. With `Q = P^-1` this is `s^2 P - (A - cI)^T P (A - cI) > 0`.
+//! * (39): `[[P, I], [I, Q]] >= 0`.
+//! * (40): minimise `sum tr(P Q_k + Q P_k)`.
+//!
+//! Clarabel's `PSDTriangleConeT(d)` takes the upper triangle column by column, off-diagonal
+//! entries scaled by `sqrt(2)`; constraints read `A x + s = b`, `s` in the cone, so an LMI
+//! `S0 + sum x_i S_i >= 0` has `b = svec(S0)` and column `i` of `A` equal to `-svec(S_i)`.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use formation_core::config::{DesignMode, Formulation};
+use formation_core::{Controller, FormationModel, Region};
+use nalgebra::DMatrix;
+
+/// Which entries of (F, G, K, H) are decision variables.
+#[derive(Debug, Clone)]
+pub struct ParamSpace {
+    /// Axes n of the design model.
+    pub n: usize,
+    /// Order q.
+    pub q: usize,
+    /// Structure (38) kept.
+    pub integral: bool,
+    /// (matrix 0..4 = F, G, K, H; row; col) for each free parameter.
+    pub free: Vec<(u8, usize, usize)>,
+}
+
+impl ParamSpace {
+    /// Free entries for order q, n axes, with or without structure (38).
+    pub fn new(n: usize, q: usize, integral: bool) -> Self {
+        let mut free = Vec::new();
+        let r0 = if integral { n } else { 0 };
+        for i in r0..q {
+            for j in 0..q {
+                free.push((0, i, j));
+            }
+        }
+        for i in r0..q {
+            for j in 0..n {
+                free.push((1, i, j));
+            }
+        }
+        for i in 0..n {
+            for j in 0..q {
+                free.push((2, i, j));
+            }
+        }
+        for i in 0..n {
+            for j in 0..n {
+                free.push((3, i, j));
+            }
+        }
+        ParamSpace {
+            n,
+            q,
+            integral,
+            free,
+        }
+    }
+
+    /// Number of free parameters.
+    pub fn len(&self) -> usize {
+        self.free.len()
+    }
+
+    /// Whether there are no free parameters.
+    pub fn is_empty(&self) -> bool {
+        self.free.is_empty()
+    }
+
+    /// The fixed part: zeros, plus `G = [I; 0]` under structure (38).
+    pub fn fixed(&self) -> Controller {
+        let mut g = DMatrix::zeros(self.q, self.n);
+        if self.integral {
+            for i in 0..self.n {
+                g[(i, i)] = 1.0;
+            }
+        }
+        Controller {
+            f: DMatrix::zeros(self.q, self.q),
+            g,
+            k: DMatrix::zeros(self.n, self.q),
+            h: DMatrix::zeros(self.n, self.n),
+        }
+    }
+
+    /// Controller from a parameter vector.
+    pub fn controller(&self, theta: &[f64]) -> Controller {
+        let mut c = self.fixed();
+        for (t, &(m, i, j)) in theta.iter().zip(self.free.iter()) {
+            match m {
+                0 => c.f[(i, j)] = *t,
+                1 => c.g[(i, j)] = *t,
+                2 => c.k[(i, j)] = *t,
+                _ => c.h[(i, j)] = *t,
+            }
+        }
+        c
+    }
+
+    /// Parameter vector of a controller (its fixed entries are ignored).
+    pub fn theta(&self, c: &Controller) -> Vec<f64> {
+        self.free
+            .iter()
+            .map(|&(m, i, j)| match m {
+                0 => c.f[(i, j)],
+                1 => c.g[(i, j)],
+                2 => c.k[(i, j)],
+                _ => c.h[(i, j)],
+            })
+            .collect()
+    }
+}
+
+/// A matrix affine in the parameters: `A(theta) = A0 + sum theta_i A_i`.
+#[derive(Debug, Clone)]
+pub struct AffineBlock {
+    /// Constant part.
+    pub a0: DMatrix<f64>,
+    /// One matrix per parameter.
+    pub ai: Vec<DMatrix<f64>>,
+    /// Multiplicity (how many times this block's poles occur), for reporting.
+    pub label: String,
+}
+
+impl AffineBlock {
+    /// Size of the block.
+    pub fn dim(&self) -> usize {
+        self.a0.nrows()
+    }
+    /// Evaluates at `theta`.
+    pub fn eval(&self, theta: &[f64]) -> DMatrix<f64> {
+        let mut a = self.a0.clone();
+        for (t, m) in theta.iter().zip(self.ai.iter()) {
+            if *t != 0.0 {
+                a += m * *t;
+            }
+        }
+        a
+    }
+}
+
+/// The blocks whose spectra are the formation poles, affine in the parameters.
+pub fn blocks(
+    model: &FormationModel,
+    space: &ParamSpace,
+    formulation: Formulation,
+) -> Vec<AffineBlock> {
+    let build = |f: &dyn Fn(&Controller) -> DMatrix<f64>, label: String| {
+        let c0 = space.fixed();
+        let a0 = f(&c0);
+        let ai = (0..space.len())
+            .map(|k| {
+                let mut e = vec![0.0; space.len()];
+                e[k] = 1.0;
+                // controller(e_k) includes the fixed part, and f is affine: the difference is
+                // the linear term of parameter k
+                f(&space.controller(&e)) - &a0
+            })
+            .collect();
+        AffineBlock { a0, ai, label }
+    };
+    match formulation {
+        Formulation::Modal => model
+            .modes
+            .iter()
+            .map(|m| {
+                build(
+                    &|c: &Controller| formation_core::closed_loop::modal_block(m.lambda, c),
+                    format!(
+                        "lambda = {:.6}{:+.6}i (x{})",
+                        m.lambda.re, m.lambda.im, m.multiplicity
+                    ),
+                )
+            })
+            .collect(),
+        Formulation::Full => vec![build(
+            &|c: &Controller| model.reduced(c),
+            "reduced realization".into(),
+        )],
+    }
+}
+
+/// Linearization point and result of one CCL step: `P_bl`, `Q_bl` for each block and disc.
+#[derive(Debug, Clone)]
+pub struct Lyapunov {
+    /// `p[b][l]`
+    pub p: Vec<[DMatrix<f64>; 2]>,
+    /// `q[b][l]`
+    pub q: Vec<[DMatrix<f64>; 2]>,
+}
+
+impl Lyapunov {
+    /// CCL objective value `sum tr(P Q)` over blocks and discs (2 * sum of sizes when PQ = I).
+    pub fn trace_pq(&self) -> f64 {
+        let mut t = 0.0;
+        for (pb, qb) in self.p.iter().zip(self.q.iter()) {
+            for l in 0..2 {
+                t += (&pb[l] * &qb[l]).trace();
+            }
+        }
+        t
+    }
+}
+
+/// Outcome of one SDP: data, never an error.
+#[derive(Debug, Clone)]
+pub struct SdpOutcome {
+    /// Solver status.
+    pub status: SolverStatus,
+    /// Parameters found (when solved).
+    pub theta: Vec<f64>,
+    /// Lyapunov matrices found (when solved).
+    pub lyap: Option<Lyapunov>,
+    /// Objective value.
+    pub objective: f64,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Solve time, s.
+    pub solve_time: f64,
+    /// Variables and cones (for statistics).
+    pub size: (usize, usize),
+}
+
+impl SdpOutcome {
+    /// Solved or almost solved.
+    pub fn usable(&self) -> bool {
+        matches!(
+            self.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        )
+    }
+}
+
+/// Anything that solves the CCL step SDP (Clarabel in production; a failing wrapper in tests).
+pub trait SdpBackend {
+    /// Solves one CCL step: minimise (40) at the linearization point `lin` subject to (37)
+    /// and (39) for `region`.
+    fn ccl_step(
+        &mut self,
+        blocks: &[AffineBlock],
+        region: &Region,
+        lin: &Lyapunov,
+        margin: f64,
+    ) -> SdpOutcome;
+}
+
+/// Clarabel with the qdldl direct solver.
+#[derive(Debug, Clone, Default)]
+pub struct Clarabel {
+    /// Print Clarabel's own log.
+    pub verbose: bool,
+}
+
+fn tri(m: usize) -> usize {
+    m * (m + 1) / 2
+}
+
+/// svec index of (i, j), i <= j, in a cone of any size.
+fn sidx(i: usize, j: usize) -> usize {
+    let (i, j) = if i <= j { (i, j) } else { (j, i) };
+    j * (j + 1) / 2 + i
+}
+
+/// Sparse builder for `A x + s = b`.
+struct Builder {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    offset: usize,
+}
+
+const SQRT2: f64 = std::f64::consts::SQRT_2;
+
+impl Builder {
+    fn new() -> Self {
+        Builder {
+            rows: Vec::new(),
+            cols: Vec::new(),
+            vals: Vec::new(),
+            b: Vec::new(),
+            cones: Vec::new(),
+            offset: 0,
+        }
+    }
+    fn open(&mut self, d: usize) -> usize {
+        let o = self.offset;
+        self.cones.push(SupportedConeT::PSDTriangleConeT(d));
+        self.offset += tri(d);
+        self.b.resize(self.offset, 0.0);
+        o
+    }
+    /// S(i, j) gets `coef * x[col]` (and S(j, i) by symmetry).
+    fn var(&mut self, o: usize, i: usize, j: usize, col: usize, coef: f64) {
+        if coef == 0.0 {
+            return;
+        }
+        let sc = if i == j { 1.0 } else { SQRT2 };
+        self.rows.push(o + sidx(i, j));
+        self.cols.push(col);
+        self.vals.push(-coef * sc);
+    }
+    /// S(i, j) gets the constant `v`.
+    fn cst(&mut self, o: usize, i: usize, j: usize, v: f64) {
+        let sc = if i == j { 1.0 } else { SQRT2 };
+        self.b[o + sidx(i, j)] += v * sc;
+    }
+}
+
+/// Column of a symmetric matrix variable's entry (i, j) given its base column.
+fn scol(base: usize, i: usize, j: usize) -> usize {
+    base + sidx(i, j)
+}
+
+fn sym_from(x: &[f64], base: usize, m: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(m, m, |i, j| x[scol(base, i, j)])
+}
+
+fn solve(
+    n_var: usize,
+    cost: Vec<f64>,
+    bld: Builder,
+    verbose: bool,
+) -> (SolverStatus, Vec<f64>, f64, u32, f64, usize) {
+    let p = CscMatrix::<f64>::zeros((n_var, n_var));
+    let a = CscMatrix::new_from_triplets(bld.offset, n_var, bld.rows, bld.cols, bld.vals);
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(verbose)
+        .max_iter(200)
+        .presolve_enable(false)
+        .build()
+        .expect("valid Clarabel settings");
+    let ncones = bld.cones.len();
+    match DefaultSolver::new(&p, &cost, &a, &bld.b, &bld.cones, settings) {
+        Ok(mut solver) => {
+            solver.solve();
+            let s = &solver.solution;
+            (
+                s.status,
+                s.x.clone(),
+                s.obj_val,
+                s.iterations,
+                s.solve_time,
+                ncones,
+            )
+        }
+        Err(_) => (
+            SolverStatus::NumericalError,
+            vec![0.0; n_var],
+            f64::NAN,
+            0,
+            0.0,
+            ncones,
+        ),
+    }
+}
+
+impl SdpBackend for Clarabel {
+    fn ccl_step(
+        &mut self,
+        blocks: &[AffineBlock],
+        region: &Region,
+        lin: &Lyapunov,
+        margin: f64,
+    ) -> SdpOutcome {
+        let nth = blocks.first().map_or(0, |b| b.ai.len());
+        // variable layout
+        let mut base = Vec::new(); // base[b][l] = (pbase, qbase)
+        let mut n_var = nth;
+        for b in blocks {
+            let t = tri(b.dim());
+            let mut pair = [(0, 0); 2];
+            for slot in pair.iter_mut() {
+                *slot = (n_var, n_var + t);
+                n_var += 2 * t;
+            }
+            base.push(pair);
+        }
+        let mut cost = vec![0.0; n_var];
+        let mut bld = Builder::new();
+        let discs = [(0.0, region.r()), (region.qc(), region.rho())];
+        for (bi, b) in blocks.iter().enumerate() {
+            let m = b.dim();
+            for (l, &(c, s)) in discs.iter().enumerate() {
+                let (pb, qb) = base[bi][l];
+                // objective: tr(P Qk) + tr(Q Pk)
+                for j in 0..m {
+                    for i in 0..=j {
+                        let w = if i == j { 1.0 } else { 2.0 };
+                        cost[scol(pb, i, j)] += w * lin.q[bi][l][(i, j)];
+                        cost[scol(qb, i, j)] += w * lin.p[bi][l][(i, j)];
+                    }
+                }
+                // (37) scaled
+                let o = bld.open(2 * m);
+                for j in 0..m {
+                    for i in 0..=j {
+                        bld.var(o, i, j, scol(pb, i, j), s);
+                        bld.var(o, m + i, m + j, scol(qb, i, j), s);
+                    }
+                }
+                // off-diagonal block: top-right (i, m + j) = -(A - cI)^T[i][j] = -(A - cI)[j][i]
+                for i in 0..m {
+                    for j in 0..m {
+                        let a0 = b.a0[(j, i)] - if i == j { c } else { 0.0 };
+                        if a0 != 0.0 {
+                            bld.cst(o, i, m + j, -a0);
+                        }
+                        for (k, ak) in b.ai.iter().enumerate() {
+                            bld.var(o, i, m + j, k, -ak[(j, i)]);
+                        }
+                    }
+                }
+                for k in 0..2 * m {
+                    bld.cst(o, k, k, -margin);
+                }
+                // (39)
+                let o = bld.open(2 * m);
+                for j in 0..m {
+                    for i in 0..=j {
+                        bld.var(o, i, j, scol(pb, i, j), 1.0);
+                        bld.var(o, m + i, m + j, scol(qb, i, j), 1.0);
+                    }
+                }
+                for i in 0..m {
+                    bld.cst(o, i, m + i, 1.0);
+                }
+            }
+        }
+        let (status, x, obj, iters, time, ncones) = solve(n_var, cost, bld, self.verbose);
+        let usable = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+            && x.iter().all(|v| v.is_finite());
+        let lyap = usable.then(|| Lyapunov {
+            p: blocks
+                .iter()
+                .enumerate()
+                .map(|(bi, b)| {
+                    [
+                        sym_from(&x, base[bi][0].0, b.dim()),
+                        sym_from(&x, base[bi][1].0, b.dim()),
+                    ]
+                })
+                .collect(),
+            q: blocks
+                .iter()
+                .enumerate()
+                .map(|(bi, b)| {
+                    [
+                        sym_from(&x, base[bi][0].1, b.dim()),
+                        sym_from(&x, base[bi][1].1, b.dim()),
+                    ]
+                })
+                .collect(),
+        });
+        SdpOutcome {
+            status: if usable {
+                status
+            } else if matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                SolverStatus::NumericalError
+            } else {
+                status
+            },
+            theta: x[..nth].to_vec(),
+            lyap,
+            objective: obj,
+            iterations: iters,
+            solve_time: time,
+            size: (n_var, ncones),
+        }
+    }
+}
+
+/// Certificate for a fixed controller: for each block and disc, `P >= I` with
+/// `s^2 P - (A - cI)^T P (A - cI) >= margin I`, one convex SDP in the P's alone (minimising
+/// their traces). Returns the P's when the solver succeeds.
+pub fn certificate_sdp(
+    mats: &[DMatrix<f64>],
+    region: &Region,
+    margin: f64,
+    verbose: bool,
+) -> (SolverStatus, Option<Vec<[DMatrix<f64>; 2]>>) {
+    let discs = [(0.0, region.r()), (region.qc(), region.rho())];
+    let mut n_var = 0;
+    let mut bases = Vec::new();
+    for a in mats {
+        let t = tri(a.nrows());
+        bases.push([n_var, n_var + t]);
+        n_var += 2 * t;
+    }
+    let mut cost = vec![0.0; n_var];
+    let mut bld = Builder::new();
+    for (bi, a) in mats.iter().enumerate() {
+        let m = a.nrows();
+        for (l, &(c, s)) in discs.iter().enumerate() {
+            let pb = bases[bi][l];
+            let x = a - DMatrix::identity(m, m) * c;
+            // scale the disc to radius 1 for conditioning: (X/s)^T P (X/s) <= P - margin I
+            let xs = &x / s;
+            for i in 0..m {
+                cost[scol(pb, i, i)] = 1.0;
+            }
+            // P - I >= 0
+            let o = bld.open(m);
+            for j in 0..m {
+                for i in 0..=j {
+                    bld.var(o, i, j, scol(pb, i, j), 1.0);
+                }
+                bld.cst(o, j, j, -1.0);
+            }
+            // P - Xs^T P Xs - margin I >= 0: coefficient of p_uv (u <= v) at (i, j):
+            // E_uv[i][j] - (Xs^T E_uv Xs)[i][j], with E_uv = e_u e_v^T + e_v e_u^T (u != v)
+            let o = bld.open(m);
+            for v in 0..m {
+                for u in 0..=v {
+                    let col = scol(pb, u, v);
+                    for j in 0..m {
+                        for i in 0..=j {
+                            let mut e = 0.0;
+                            if (i == u && j == v) || (i == v && j == u) {
+                                e += 1.0;
+                            }
+                            let quad = if u == v {
+                                xs[(u, i)] * xs[(u, j)]
+                            } else {
+                                xs[(u, i)] * xs[(v, j)] + xs[(v, i)] * xs[(u, j)]
+                            };
+                            let coef = e - quad;
+                            if coef.abs() > 1e-300 {
+                                bld.var(o, i, j, col, coef);
+                            }
+                        }
+                    }
+                }
+            }
+            for k in 0..m {
+                bld.cst(o, k, k, -margin);
+            }
+        }
+    }
+    let (status, x, _, _, _, _) = solve(n_var, cost, bld, verbose);
+    if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+        || x.iter().any(|v| !v.is_finite())
+    {
+        return (status, None);
+    }
+    let ps = mats
+        .iter()
+        .enumerate()
+        .map(|(bi, a)| {
+            [
+                sym_from(&x, bases[bi][0], a.nrows()),
+                sym_from(&x, bases[bi][1], a.nrows()),
+            ]
+        })
+        .collect();
+    (status, Some(ps))
+}
+
+/// Independent check of a certificate with eigenvalues: `P > 0` and
+/// `s^2 P - (A - cI)^T P (A - cI) > 0` for both discs of every block. Returns the smallest
+/// eigenvalue found over all those matrices, normalised by the largest eigenvalue of P.
+pub fn check_certificate(mats: &[DMatrix<f64>], region: &Region, ps: &[[DMatrix<f64>; 2]]) -> f64 {
+    let discs = [(0.0, region.r()), (region.qc(), region.rho())];
+    let mut worst = f64::INFINITY;
+    for (a, pb) in mats.iter().zip(ps.iter()) {
+        let m = a.nrows();
+        for (l, &(c, s)) in discs.iter().enumerate() {
+            let p = &pb[l];
+            let x = a - DMatrix::identity(m, m) * c;
+            let pmax = formation_core::linalg::max_sym_eigenvalue(p).max(1e-300);
+            let lmin_p = formation_core::linalg::min_sym_eigenvalue(p) / pmax;
+            let stein = p * (s * s) - x.transpose() * p * &x;
+            let lmin_s = formation_core::linalg::min_sym_eigenvalue(&stein) / (pmax * s * s);
+            worst = worst.min(lmin_p).min(lmin_s);
+        }
+    }
+    worst
+}
+
+/// Design model of a controller for the formation: per-axis designs use n = 1.
+pub fn design_dof(design: DesignMode, dof: usize) -> usize {
+    match design {
+        DesignMode::PerAxis => 1,
+        DesignMode::Full => dof,
+    }
+}

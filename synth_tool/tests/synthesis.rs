@@ -1,0 +1,296 @@
+//! Synthesis: agreement of the two formulations, certificates checked independently of the
+//! solver, a solver failure survived, bad specifications reported, and the paper's shaping
+//! reproduced (rho <= 29.54 and dominant pole <= -0.61).
+
+mod common;
+
+use clarabel::solver::SolverStatus;
+use common::*;
+use formation_core::config::{Formulation, Tighten};
+use formation_core::{Formation, FormationModel, Gains, Region};
+use synth_tool::ccl;
+use synth_tool::lmi::{self, AffineBlock, Clarabel, Lyapunov, ParamSpace, SdpBackend, SdpOutcome};
+
+fn paper() -> Formation {
+    let text = std::fs::read_to_string(root().join("config/paper_case.yaml")).unwrap();
+    Formation::from_yaml_str(&text, "paper_case.yaml").unwrap()
+}
+
+fn paper_gains() -> Gains {
+    let text = std::fs::read_to_string(root().join("config/gains_paper.yaml")).unwrap();
+    Gains::from_yaml_str(&text, "gains_paper.yaml").unwrap()
+}
+
+fn setup(formulation: Formulation) -> (FormationModel, ParamSpace, Vec<AffineBlock>) {
+    let f = paper();
+    let model = FormationModel::new(&f.graph).unwrap();
+    let space = ParamSpace::new(1, 3, true);
+    let blocks = lmi::blocks(&model, &space, formulation);
+    (model, space, blocks)
+}
+
+#[test]
+fn both_formulations_give_the_same_poles_and_verdicts() {
+    let g = paper_gains();
+    let (model, space, modal) = setup(Formulation::Modal);
+    let (_, _, full) = setup(Formulation::Full);
+    assert_eq!(
+        modal.len(),
+        2,
+        "paper graph: one complex pair and one real eigenvalue"
+    );
+    assert_eq!(full.len(), 1);
+    assert_eq!(full[0].dim(), 15);
+    let th = space.theta(&g.controller);
+    let pm = ccl::block_poles(&modal, &th).unwrap();
+    let pf = ccl::block_poles(&full, &th).unwrap();
+    // modal realified blocks hold 5 + 10 = 15 poles, like the reduced realization
+    assert!(synth_tool::analysis::max_matching_distance(&pm, &pf) < 1e-9);
+    assert!(
+        synth_tool::analysis::max_matching_distance(
+            &pm,
+            &model.formation_poles(&g.controller).unwrap()
+        ) < 1e-9
+    );
+    for (region, want) in [
+        (Region::new(28.0, -30.0, 29.54, "t", "r").unwrap(), true),
+        (Region::new(28.0, -30.0, 29.30, "t", "r").unwrap(), false),
+    ] {
+        let mm = ccl::block_matrices(&modal, &space, &g.controller);
+        let mf = ccl::block_matrices(&full, &space, &g.controller);
+        let cm = synth_tool::certify::certify(&mm, &region, &pm);
+        let cf = synth_tool::certify::certify(&mf, &region, &pf);
+        assert_eq!(cm.certified, want, "modal {cm:?}");
+        assert_eq!(cf.certified, want, "full {cf:?}");
+    }
+}
+
+#[test]
+fn certificate_is_checked_independently_of_the_solver() {
+    let g = paper_gains();
+    let (_, space, modal) = setup(Formulation::Modal);
+    let region = Region::new(28.0, -30.0, 29.54, "t", "r").unwrap();
+    let mats = ccl::block_matrices(&modal, &space, &g.controller);
+    let (status, ps) = lmi::certificate_sdp(&mats, &region, 1e-7, false);
+    assert!(matches!(
+        status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ));
+    let ps = ps.unwrap();
+    assert!(lmi::check_certificate(&mats, &region, &ps) > 0.0);
+    // the eigenvalue check rejects P's that do not prove the claim: the same P's for a
+    // region the poles are not in, and a P that is not positive definite
+    let tight = Region::new(28.0, -30.0, 29.0, "t", "r").unwrap();
+    assert!(lmi::check_certificate(&mats, &tight, &ps) < 0.0);
+    let mut bad = ps.clone();
+    bad[0][1] = -bad[0][1].clone();
+    assert!(lmi::check_certificate(&mats, &region, &bad) < 0.0);
+}
+
+/// Clarabel, but the k-th SDP (1-based) reports a numerical error.
+struct FailOnce {
+    inner: Clarabel,
+    calls: usize,
+    fail_at: usize,
+}
+
+impl SdpBackend for FailOnce {
+    fn ccl_step(
+        &mut self,
+        blocks: &[AffineBlock],
+        region: &Region,
+        lin: &Lyapunov,
+        margin: f64,
+    ) -> SdpOutcome {
+        self.calls += 1;
+        let mut out = self.inner.ccl_step(blocks, region, lin, margin);
+        if self.calls == self.fail_at {
+            out.status = SolverStatus::NumericalError;
+            out.lyap = None;
+        }
+        out
+    }
+}
+
+#[test]
+fn a_solver_failure_mid_run_is_survived() {
+    let f = paper();
+    let mut spec = f.synthesis.clone().unwrap();
+    spec.shaping.tighten = Tighten::Rho;
+    spec.shaping.step = 0.01;
+    spec.shaping.grow = 1.0;
+    spec.shaping.max_iterations = 4;
+    spec.shaping.ccl_steps = 4;
+    spec.shaping.target = None;
+    let (model, space, blocks) = setup(Formulation::Modal);
+    let mut backend = FailOnce {
+        inner: Clarabel::default(),
+        calls: 0,
+        fail_at: 2,
+    };
+    let res = ccl::run_ccl(
+        &model,
+        &space,
+        &blocks,
+        &spec,
+        f.initial_controller.as_ref().unwrap(),
+        f.region.unwrap(),
+        &mut backend,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(res.stats.sdp_failures, 1);
+    assert!(res
+        .history
+        .iter()
+        .any(|it| it.solver_notes.iter().any(|n| n.contains("NumericalError"))));
+    // the run went on after the failure and its result holds
+    assert!(res.stats.accepted >= 1, "{:?}", res.stop_reason);
+    let poles = model.formation_poles(&res.controller).unwrap();
+    assert!(poles.iter().all(|z| res.region.contains(*z)));
+    assert!(res.region.rho() < 29.95);
+}
+
+#[test]
+fn one_ccl_step_in_each_formulation_tightens_the_region() {
+    let f = paper();
+    for formulation in [Formulation::Modal, Formulation::Full] {
+        let mut spec = f.synthesis.clone().unwrap();
+        spec.shaping.tighten = Tighten::Rho;
+        spec.shaping.step = 0.02;
+        spec.shaping.max_iterations = 1;
+        spec.shaping.ccl_steps = 6;
+        spec.shaping.target = None;
+        let (model, space, blocks) = setup(formulation);
+        let res = ccl::run_ccl(
+            &model,
+            &space,
+            &blocks,
+            &spec,
+            f.initial_controller.as_ref().unwrap(),
+            f.region.unwrap(),
+            &mut Clarabel::default(),
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(
+            res.stats.accepted, 1,
+            "{formulation:?}: {}",
+            res.stop_reason
+        );
+        assert!((res.region.rho() - 29.93).abs() < 1e-12);
+        let poles = model.formation_poles(&res.controller).unwrap();
+        assert!(
+            poles.iter().all(|z| res.region.contains(*z)),
+            "{formulation:?}"
+        );
+        assert!(
+            res.controller.has_integral_structure(),
+            "structure (38) is kept"
+        );
+    }
+}
+
+#[test]
+fn a_region_the_initial_controller_misses_is_reported_with_the_smallest_one() {
+    let d = tempdir("bad-region");
+    let text = std::fs::read_to_string(root().join("config/paper_case.yaml"))
+        .unwrap()
+        .replace(
+            "region: {r: 28.0, qc: -30.0, rho: 29.95}",
+            "region: {r: 28.0, qc: -30.0, rho: 29.5}",
+        );
+    let cfg = d.join("c.yaml");
+    std::fs::write(&cfg, text).unwrap();
+    let out = synth_tool(&[
+        "synth",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        d.join("g.yaml").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    // the smallest rho holding the initial controller's poles with qc = -30 is 29.9026 (sigma -0.0974)
+    assert!(
+        e.contains("not all in the initial region")
+            && e.contains("smallest region")
+            && e.contains("rho = 29.90"),
+        "{e}"
+    );
+}
+
+#[test]
+fn gains_yaml_round_trips_through_the_golden_format() {
+    // Gains::to_yaml of the paper's gains with fixed metadata is byte-identical to the golden file.
+    let g = paper_gains();
+    let f = paper();
+    let meta = formation_core::config::GainsMeta {
+        source: Some("golden".into()),
+        graph_fingerprint: Some(f.graph.fingerprint()),
+        design: Some("per_axis".into()),
+        region: Some(formation_core::config::RawRegion {
+            r: 28.0,
+            qc: -30.0,
+            rho: 29.54,
+        }),
+        ..Default::default()
+    };
+    let text = Gains::to_yaml(&g.controller, &meta).unwrap();
+    let path = root().join("synth_tool/tests/golden/gains_paper.yaml");
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        std::fs::write(&path, &text).unwrap();
+    }
+    let golden =
+        std::fs::read_to_string(&path).expect("golden file (regenerate with UPDATE_GOLDEN=1)");
+    assert_eq!(text, golden);
+    let back = Gains::from_yaml_str(&text, "golden").unwrap();
+    assert_eq!(back.controller, g.controller);
+    back.check_fingerprint(&f).unwrap();
+}
+
+#[test]
+fn paper_shaping_reaches_the_papers_point() {
+    // tighten rho only from 29.95 with r = 28, qc = -30, until the dominant pole is at least
+    // as good as the paper's -0.61 with rho <= 29.54 (the paper: 82 iterations to 29.54).
+    let d = tempdir("paper-shaping");
+    let text = std::fs::read_to_string(root().join("config/paper_case.yaml")).unwrap();
+    let cfg = d.join("c.yaml");
+    std::fs::write(&cfg, text).unwrap();
+    let g = d.join("g.yaml");
+    let j = d.join("run.json");
+    let out = synth_tool(&[
+        "synth",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        g.to_str().unwrap(),
+        "--json",
+        j.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let rho = run["region"][2].as_f64().unwrap();
+    let dom = run["dominant_pole_real"].as_f64().unwrap();
+    assert!(rho <= 29.54, "rho {rho}");
+    assert!(dom <= -0.61, "dominant {dom}");
+    assert_eq!(run["certificate"]["certified"], true);
+    // the written gains analyse to the same figures and carry the graph's fingerprint
+    let v = synth_tool_json(&[
+        "analyze",
+        "--config",
+        "config/paper_case.yaml",
+        "--gains",
+        g.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!((v["dominant_pole_real"].as_f64().unwrap() - dom).abs() < 1e-9);
+    assert_eq!(v["fingerprint_matches"], true);
+}
