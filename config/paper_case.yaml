@@ -28,16 +28,18 @@ synthesis:
   integral_action: true
   design: per_axis
   formulation: modal
-  # the paper's shaping: tighten rho only (r = 28 and qc = -30 kept), here with growing steps
-  # and bisection on failure, until rho = 29.38 (the paper stopped at 29.54)
+  # damping-aware shaping: from the initial region along a straight line in (qc, rho) to the
+  # disc of decay sigma = -0.62 whose damping floor is 0.38 (rho = |qc| sqrt(1 - 0.38^2)), so
+  # the certified region itself guarantees both figures of the paper's result (-0.61, 0.37)
   shaping:
-    tighten: rho
-    step: 0.02
-    min_step: 0.001
+    tighten: sigma
+    min_damping: 0.38
+    target: -0.62
+    step: 0.05
+    min_step: 0.002
     grow: 1.25
     max_iterations: 200
     ccl_steps: 4
-    target: 29.38
   refine:
     enabled: false
     min_damping: 0.5

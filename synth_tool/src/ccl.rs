@@ -89,64 +89,168 @@ pub struct CclResult {
     pub target_reached: bool,
 }
 
-/// Region family of a shaping mode, parameterised by the tightened quantity `t`.
+/// What a shaping leg tightens.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FamilyKind {
+    /// Decrease rho at fixed r, qc (the paper).
+    Rho,
+    /// Decrease r at fixed qc, rho.
+    R,
+    /// Decrease sigma along the discs of damping floor `zeta` (r fixed).
+    Sigma,
+    /// Raise the damping floor at fixed sigma (r fixed).
+    Damping,
+    /// Move `(qc, rho)` on the straight line from `from` (t = 0) to `to` (t = 1), r fixed.
+    Path {
+        /// Start `(qc, rho)`.
+        from: (f64, f64),
+        /// End `(qc, rho)`.
+        to: (f64, f64),
+    },
+}
+
+/// Region family of a shaping leg, parameterised by the tightened quantity `t`.
 #[derive(Debug, Clone, Copy)]
 pub struct Family {
-    mode: Tighten,
+    /// The kind.
+    pub kind: FamilyKind,
     base: Region,
     zeta: f64,
     sigma: f64,
 }
 
 impl Family {
-    /// Builds the family from the initial region and the schedule.
-    pub fn new(mode: Tighten, base: Region, min_damping: Option<f64>) -> Self {
-        let zeta = min_damping.unwrap_or_else(|| base.disc_damping());
+    /// Builds a family from a region and a damping floor (the floor is used by `Sigma`).
+    pub fn new(kind: FamilyKind, base: Region, zeta: Option<f64>) -> Self {
+        let zeta = zeta.unwrap_or_else(|| base.disc_damping());
         Family {
-            mode,
+            kind,
             base,
             zeta,
             sigma: base.sigma(),
         }
     }
-    /// Value of the tightened quantity for the initial region.
+    /// Value of the tightened quantity at the base region.
     pub fn start(&self) -> f64 {
-        match self.mode {
-            Tighten::Rho => self.base.rho(),
-            Tighten::R => self.base.r(),
-            Tighten::Sigma => self.base.sigma(),
-            Tighten::Damping => self.base.disc_damping(),
+        match self.kind {
+            FamilyKind::Rho => self.base.rho(),
+            FamilyKind::R => self.base.r(),
+            FamilyKind::Sigma => self.base.sigma(),
+            FamilyKind::Damping => self.base.disc_damping(),
+            FamilyKind::Path { .. } => 0.0,
         }
     }
     /// Direction of tightening: -1 (decrease) or +1 (increase).
     pub fn direction(&self) -> f64 {
-        if self.mode == Tighten::Damping {
-            1.0
-        } else {
-            -1.0
+        match self.kind {
+            FamilyKind::Damping | FamilyKind::Path { .. } => 1.0,
+            _ => -1.0,
         }
     }
     /// Region at value `t`, if valid.
     pub fn region(&self, t: f64) -> Option<Region> {
         let b = &self.base;
-        match self.mode {
-            Tighten::Rho => Region::new(b.r(), b.qc(), t, "shaping", "rho").ok(),
-            Tighten::R => Region::new(t, b.qc(), b.rho(), "shaping", "r").ok(),
-            Tighten::Sigma => {
+        match self.kind {
+            FamilyKind::Rho => Region::new(b.r(), b.qc(), t, "shaping", "rho").ok(),
+            FamilyKind::R => Region::new(t, b.qc(), b.rho(), "shaping", "r").ok(),
+            FamilyKind::Sigma => {
                 Region::from_decay_damping(b.r(), t, self.zeta, "shaping", "sigma").ok()
             }
-            Tighten::Damping => {
+            FamilyKind::Damping => {
                 Region::from_decay_damping(b.r(), self.sigma, t, "shaping", "damping").ok()
+            }
+            FamilyKind::Path { from, to } => {
+                let t = t.clamp(0.0, 1.0);
+                Region::new(
+                    b.r(),
+                    from.0 + t * (to.0 - from.0),
+                    from.1 + t * (to.1 - from.1),
+                    "shaping",
+                    "path",
+                )
+                .ok()
             }
         }
     }
-    /// Damping floor of the discs (sigma/damping modes).
+    /// Damping floor guaranteed by the family's disc at `t` (when it has one).
     pub fn floor(&self, t: f64) -> Option<f64> {
-        match self.mode {
-            Tighten::Sigma => Some(self.zeta),
-            Tighten::Damping => Some(t),
+        match self.kind {
+            FamilyKind::Sigma => Some(self.zeta),
+            FamilyKind::Damping => Some(t),
+            FamilyKind::Path { .. } => self.region(t).map(|r| r.disc_damping()),
             _ => None,
         }
+    }
+}
+
+/// One leg of a shaping plan.
+#[derive(Debug, Clone, Copy)]
+pub struct Leg {
+    /// The family.
+    pub family: Family,
+    /// Stop value of the tightened quantity (None: go until the step is too small).
+    pub target: Option<f64>,
+    /// Initial step.
+    pub step: f64,
+    /// Smallest step.
+    pub min_step: f64,
+}
+
+/// The legs for a shaping specification starting from `region0`:
+/// * `rho`, `r`, `damping`: one leg of that family;
+/// * `sigma` with floor `zeta`: when the start region's disc already has damping >= zeta, one
+///   sigma leg; otherwise first a path leg from the start region to the disc of decay `target`
+///   and damping `zeta` (a target is then required), the step measured in units of sigma.
+pub fn plan(sh: &formation_core::config::Shaping, region0: Region) -> Result<Vec<Leg>> {
+    let kind = match sh.tighten {
+        Tighten::Rho => FamilyKind::Rho,
+        Tighten::R => FamilyKind::R,
+        Tighten::Damping => FamilyKind::Damping,
+        Tighten::Sigma => FamilyKind::Sigma,
+    };
+    if kind != FamilyKind::Sigma {
+        return Ok(vec![Leg {
+            family: Family::new(kind, region0, sh.min_damping),
+            target: sh.target,
+            step: sh.step,
+            min_step: sh.min_step,
+        }]);
+    }
+    let zeta = sh.min_damping.unwrap_or_else(|| region0.disc_damping());
+    if region0.disc_damping() >= zeta - 1e-12 {
+        return Ok(vec![Leg {
+            family: Family::new(FamilyKind::Sigma, region0, Some(zeta)),
+            target: sh.target,
+            step: sh.step,
+            min_step: sh.min_step,
+        }]);
+    }
+    let target = sh.target.ok_or_else(|| {
+        SynthError::Spec(format!(
+            "shaping `sigma` with min_damping {zeta} starts from a region whose disc has damping {:.4}: give `shaping.target` (the decay sigma to reach) so the path from the initial region to that disc is defined",
+            region0.disc_damping()
+        ))
+    })?;
+    let to = Region::from_decay_damping(region0.r(), target, zeta, "synthesis", "shaping.target")?;
+    Ok(vec![path_leg(region0, to, sh.step, sh.min_step)])
+}
+
+/// A path leg from `from` to `to` whose step moves sigma by about `sigma_step`.
+pub fn path_leg(from: Region, to: Region, sigma_step: f64, sigma_min_step: f64) -> Leg {
+    let span = (to.sigma() - from.sigma()).abs().max(1e-9);
+    let family = Family::new(
+        FamilyKind::Path {
+            from: (from.qc(), from.rho()),
+            to: (to.qc(), to.rho()),
+        },
+        from,
+        None,
+    );
+    Leg {
+        family,
+        target: Some(1.0),
+        step: (sigma_step / span).min(1.0),
+        min_step: (sigma_min_step / span).min(1.0),
     }
 }
 
@@ -213,7 +317,248 @@ pub fn smallest_region_message(poles: &[C64], region: &Region) -> String {
 /// Progress callback: one line per outer iteration.
 pub type Progress<'a> = &'a mut dyn FnMut(&Iteration);
 
-/// Runs the CCL + performance-shaping loop from `initial` in `region0`.
+/// State carried through the legs of a run.
+pub struct State<'a> {
+    space: &'a ParamSpace,
+    blocks: &'a [AffineBlock],
+    theta: Vec<f64>,
+    lin: Lyapunov,
+    region: Region,
+    floor: Option<f64>,
+    poles: Vec<C64>,
+    force_r: bool,
+    /// History so far.
+    pub history: Vec<Iteration>,
+    /// Counters so far.
+    pub stats: Stats,
+    t0: Instant,
+}
+
+impl<'a> State<'a> {
+    /// Starts from `initial` in `region0` (its poles must lie inside).
+    pub fn new(
+        space: &'a ParamSpace,
+        blocks: &'a [AffineBlock],
+        initial: &Controller,
+        region0: Region,
+        t0: Instant,
+    ) -> Result<Self> {
+        let theta = space.theta(initial);
+        let poles = block_poles(blocks, &theta)?;
+        if !poles.iter().all(|z| region0.contains(*z)) {
+            return Err(SynthError::Spec(smallest_region_message(&poles, &region0)));
+        }
+        let lin = initial_lyapunov(blocks, &theta, &region0).ok_or_else(|| {
+            SynthError::Spec(
+                "no Stein certificate for the initial controller (a pole on a region boundary)"
+                    .into(),
+            )
+        })?;
+        let c0 = space.controller(&theta);
+        let pa0 = PoleAnalysis::new(poles.clone(), &c0)?;
+        let history = vec![Iteration {
+            iteration: 0,
+            stage: "initial".into(),
+            region: [region0.r(), region0.qc(), region0.rho()],
+            accepted: true,
+            ccl_steps: 0,
+            dominant_pole_real: pa0.dominant_pole_real,
+            worst_damping: pa0.worst_damping,
+            max_modulus: pa0.max_modulus,
+            poles: pairs(&poles),
+            elapsed: 0.0,
+            solver_notes: vec![],
+        }];
+        Ok(State {
+            space,
+            blocks,
+            theta,
+            lin,
+            region: region0,
+            floor: None,
+            poles,
+            force_r: false,
+            history,
+            stats: Stats::default(),
+            t0,
+        })
+    }
+
+    /// Current controller.
+    pub fn controller(&self) -> Controller {
+        self.space.controller(&self.theta)
+    }
+
+    /// Current region (holds every pole of the current controller).
+    pub fn region(&self) -> Region {
+        self.region
+    }
+
+    /// Current poles.
+    pub fn poles(&self) -> &[C64] {
+        &self.poles
+    }
+
+    /// Runs one leg. Returns (stop reason, target reached).
+    pub fn run_leg(
+        &mut self,
+        leg: &Leg,
+        spec: &SynthesisSpec,
+        stage: &str,
+        backend: &mut dyn SdpBackend,
+        progress: Progress<'_>,
+    ) -> Result<(String, bool)> {
+        let sh = &spec.shaping;
+        let family = &leg.family;
+        let dir = family.direction();
+        let mut t = family.start();
+        let mut step = leg.step;
+        let first = self.history.len();
+        for k in 0..sh.max_iterations {
+            let outer = first + k;
+            self.stats.outer_iterations += 1;
+            if let Some(target) = leg.target {
+                if (t - target) * dir >= -1e-12 {
+                    return Ok((format!("target {target} reached"), true));
+                }
+            }
+            let mut next = t + dir * step;
+            if let Some(target) = leg.target {
+                if (next - target) * dir > 0.0 {
+                    next = target;
+                }
+            }
+            let Some(cand_region) = family.region(next) else {
+                return Ok((format!("next region at {next} is not valid"), false));
+            };
+            let mut lin_k = self.lin.clone();
+            let mut accepted: Option<(Vec<f64>, Lyapunov, Vec<C64>)> = None;
+            let mut notes = Vec::new();
+            let mut used = 0;
+            for _ in 0..sh.ccl_steps {
+                used += 1;
+                let maxmod = self.poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
+                let use_r = self.force_r || maxmod > 0.5 * cand_region.r();
+                let out =
+                    backend.ccl_step(self.blocks, &cand_region, &lin_k, spec.lmi_margin, use_r);
+                self.stats.sdps += 1;
+                self.stats.ip_iterations += u64::from(out.iterations);
+                self.stats.solver_seconds += out.solve_time;
+                self.stats.sdp_size = self.stats.sdp_size.max(out.size);
+                if !out.usable() {
+                    self.stats.sdp_failures += 1;
+                    notes.push(format!("{:?}", out.status));
+                    break;
+                }
+                if matches!(out.status, clarabel::solver::SolverStatus::AlmostSolved) {
+                    self.stats.sdp_almost += 1;
+                    notes.push("AlmostSolved".into());
+                }
+                let ly = out.lyap.expect("usable outcome has Lyapunov matrices");
+                let poles = match block_poles(self.blocks, &out.theta) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        notes.push(format!("eigenvalues failed: {e}"));
+                        break;
+                    }
+                };
+                let cand = self.space.controller(&out.theta);
+                let f_ok = formation_core::poles::non_integrator_abscissa(&cand)
+                    .map(|a| a < 0.0)
+                    .unwrap_or(false);
+                // The nonconvex condition itself: the candidate's poles strictly in the target
+                // region (margin 1e-6 r, so that a certificate with margin exists).
+                let scale = cand_region.r();
+                let inside = poles.iter().all(|z| cand_region.margin(*z) > 1e-6 * scale);
+                if inside && f_ok {
+                    accepted = Some((out.theta, ly, poles));
+                    break;
+                }
+                if !use_r
+                    && poles
+                        .iter()
+                        .any(|z| z.norm() >= cand_region.r() * (1.0 - 1e-6))
+                {
+                    // the bandwidth disc became active: keep it in every SDP from now on
+                    self.force_r = true;
+                }
+                lin_k = ly;
+            }
+            let elapsed = self.t0.elapsed().as_secs_f64();
+            match accepted {
+                Some((th, ly, poles)) => {
+                    self.theta = th;
+                    self.lin = ly;
+                    self.poles = poles;
+                    t = next;
+                    self.region = cand_region;
+                    self.floor = family.floor(t);
+                    self.stats.accepted += 1;
+                    step *= sh.grow;
+                    let c = self.space.controller(&self.theta);
+                    let pa = PoleAnalysis::new(self.poles.clone(), &c)?;
+                    let it = Iteration {
+                        iteration: outer,
+                        stage: stage.into(),
+                        region: [self.region.r(), self.region.qc(), self.region.rho()],
+                        accepted: true,
+                        ccl_steps: used,
+                        dominant_pole_real: pa.dominant_pole_real,
+                        worst_damping: pa.worst_damping,
+                        max_modulus: pa.max_modulus,
+                        poles: pairs(&self.poles),
+                        elapsed,
+                        solver_notes: notes,
+                    };
+                    progress(&it);
+                    self.history.push(it);
+                }
+                None => {
+                    let last = self
+                        .history
+                        .last()
+                        .expect("history has the initial entry")
+                        .clone();
+                    let it = Iteration {
+                        iteration: outer,
+                        stage: stage.into(),
+                        region: [cand_region.r(), cand_region.qc(), cand_region.rho()],
+                        accepted: false,
+                        ccl_steps: used,
+                        solver_notes: notes,
+                        elapsed,
+                        ..last
+                    };
+                    progress(&it);
+                    self.history.push(it);
+                    step *= 0.5;
+                    if step < leg.min_step {
+                        return Ok((
+                            format!(
+                                "step below min_step {} (the next tighter target was not reached)",
+                                leg.min_step
+                            ),
+                            false,
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(("iteration limit reached".into(), false))
+    }
+
+    /// Damping floor of the current region's disc, when the leg that produced it has one.
+    pub fn floor(&self) -> Option<f64> {
+        self.floor
+    }
+
+    /// Seconds since the start.
+    pub fn elapsed(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+}
+
+/// Runs the CCL + performance-shaping loop from `initial` in `region0` as configured.
 pub fn run_ccl(
     model: &FormationModel,
     space: &ParamSpace,
@@ -224,175 +569,30 @@ pub fn run_ccl(
     backend: &mut dyn SdpBackend,
     progress: Progress<'_>,
 ) -> Result<CclResult> {
-    let t0 = Instant::now();
     let _ = model;
-    let sh = &spec.shaping;
-    let family = Family::new(sh.tighten, region0, sh.min_damping);
-    let mut theta = space.theta(initial);
-    let poles0 = block_poles(blocks, &theta)?;
-    if !poles0.iter().all(|z| region0.contains(*z)) {
-        return Err(SynthError::Spec(smallest_region_message(&poles0, &region0)));
-    }
-    let mut t = family.start();
-    let mut region = family.region(t).unwrap_or(region0);
-    if !poles0.iter().all(|z| region.contains(*z)) {
-        // the family's first member (e.g. a damping disc) is tighter than the initial region
-        return Err(SynthError::Spec(format!(
-            "the shaping family `{:?}` with damping floor {:.3} starts at a region the initial controller misses: {}",
-            sh.tighten,
-            family.zeta,
-            smallest_region_message(&poles0, &region)
-        )));
-    }
-    let mut lin = initial_lyapunov(blocks, &theta, &region).ok_or_else(|| {
-        SynthError::Spec(
-            "no Stein certificate for the initial controller (a pole on a region boundary)".into(),
-        )
-    })?;
-    let mut stats = Stats::default();
-    let c0 = space.controller(&theta);
-    let pa0 = PoleAnalysis::new(poles0.clone(), &c0)?;
-    let mut history = vec![Iteration {
-        iteration: 0,
-        stage: "initial".into(),
-        region: [region.r(), region.qc(), region.rho()],
-        accepted: true,
-        ccl_steps: 0,
-        dominant_pole_real: pa0.dominant_pole_real,
-        worst_damping: pa0.worst_damping,
-        max_modulus: pa0.max_modulus,
-        poles: pairs(&poles0),
-        elapsed: 0.0,
-        solver_notes: vec![],
-    }];
-    let dir = family.direction();
-    let mut step = sh.step;
-    let mut stop_reason = String::from("iteration limit reached");
-    let mut target_reached = false;
-    for outer in 1..=sh.max_iterations {
-        stats.outer_iterations = outer;
-        if let Some(target) = sh.target {
-            if (t - target) * dir >= 0.0 {
-                stop_reason = format!("target {target} reached");
-                target_reached = true;
-                break;
-            }
-        }
-        let mut next = t + dir * step;
-        if let Some(target) = sh.target {
-            if (next - target) * dir > 0.0 {
-                next = target;
-            }
-        }
-        let Some(cand_region) = family.region(next) else {
-            stop_reason = format!("next region at {next} is not valid");
+    let t0 = Instant::now();
+    let mut state = State::new(space, blocks, initial, region0, t0)?;
+    let legs = plan(&spec.shaping, region0)?;
+    let mut stop_reason = String::new();
+    let mut target_reached = true;
+    for leg in &legs {
+        let (why, reached) = state.run_leg(leg, spec, "ccl", backend, progress)?;
+        stop_reason = why;
+        target_reached &= reached || leg.target.is_none();
+        if !reached {
             break;
-        };
-        let mut lin_k = lin.clone();
-        let mut accepted: Option<(Vec<f64>, Lyapunov, Vec<C64>, f64)> = None;
-        let mut notes = Vec::new();
-        let mut used = 0;
-        for _ in 0..sh.ccl_steps {
-            used += 1;
-            let out = backend.ccl_step(blocks, &cand_region, &lin_k, spec.lmi_margin);
-            stats.sdps += 1;
-            stats.ip_iterations += u64::from(out.iterations);
-            stats.solver_seconds += out.solve_time;
-            stats.sdp_size = out.size;
-            if !out.usable() {
-                stats.sdp_failures += 1;
-                notes.push(format!("{:?}", out.status));
-                break;
-            }
-            if matches!(out.status, clarabel::solver::SolverStatus::AlmostSolved) {
-                stats.sdp_almost += 1;
-                notes.push("AlmostSolved".into());
-            }
-            let ly = out.lyap.expect("usable outcome has Lyapunov matrices");
-            let poles = match block_poles(blocks, &out.theta) {
-                Ok(p) => p,
-                Err(e) => {
-                    notes.push(format!("eigenvalues failed: {e}"));
-                    break;
-                }
-            };
-            let cand = space.controller(&out.theta);
-            let f_ok = formation_core::poles::non_integrator_abscissa(&cand)
-                .map(|a| a < 0.0)
-                .unwrap_or(false);
-            // The nonconvex condition itself: the candidate's poles strictly in the target region
-            // (with a margin of 1e-6 r so that a certificate with margin exists).
-            let scale = cand_region.r();
-            let inside = poles.iter().all(|z| cand_region.margin(*z) > 1e-6 * scale);
-            if inside && f_ok {
-                accepted = Some((out.theta, ly, poles, next));
-                break;
-            }
-            lin_k = ly;
-        }
-        let elapsed = t0.elapsed().as_secs_f64();
-        match accepted {
-            Some((th, ly, poles, ta)) => {
-                theta = th;
-                lin = ly;
-                // the region reported is the tightest member that holds the poles
-                t = ta;
-                region = family.region(t).unwrap_or(cand_region);
-                stats.accepted += 1;
-                step *= sh.grow;
-                let c = space.controller(&theta);
-                let pa = PoleAnalysis::new(poles.clone(), &c)?;
-                let it = Iteration {
-                    iteration: outer,
-                    stage: "ccl".into(),
-                    region: [region.r(), region.qc(), region.rho()],
-                    accepted: true,
-                    ccl_steps: used,
-                    dominant_pole_real: pa.dominant_pole_real,
-                    worst_damping: pa.worst_damping,
-                    max_modulus: pa.max_modulus,
-                    poles: pairs(&poles),
-                    elapsed,
-                    solver_notes: notes,
-                };
-                progress(&it);
-                history.push(it);
-            }
-            None => {
-                let last = history
-                    .last()
-                    .expect("history has the initial entry")
-                    .clone();
-                let it = Iteration {
-                    iteration: outer,
-                    stage: "ccl".into(),
-                    region: [cand_region.r(), cand_region.qc(), cand_region.rho()],
-                    accepted: false,
-                    ccl_steps: used,
-                    solver_notes: notes,
-                    elapsed,
-                    ..last
-                };
-                progress(&it);
-                history.push(it);
-                step *= 0.5;
-                if step < sh.min_step {
-                    stop_reason = format!(
-                        "step below min_step {} (the next tighter target was not reached)",
-                        sh.min_step
-                    );
-                    break;
-                }
-            }
         }
     }
-    stats.seconds = t0.elapsed().as_secs_f64();
+    if spec.shaping.target.is_none() {
+        target_reached = false;
+    }
+    state.stats.seconds = t0.elapsed().as_secs_f64();
     Ok(CclResult {
-        controller: space.controller(&theta),
-        region,
-        damping_floor: family.floor(t),
-        history,
-        stats,
+        controller: state.controller(),
+        region: state.region,
+        damping_floor: state.floor,
+        history: state.history,
+        stats: state.stats,
         stop_reason,
         target_reached,
     })

@@ -244,13 +244,16 @@ impl SdpOutcome {
 /// Anything that solves the CCL step SDP (Clarabel in production; a failing wrapper in tests).
 pub trait SdpBackend {
     /// Solves one CCL step: minimise (40) at the linearization point `lin` subject to (37)
-    /// and (39) for `region`.
+    /// and (39) for `region`. With `use_r == false` the bandwidth disc `D(0, r)` is left out of
+    /// the SDP (its P, Q are returned unchanged from `lin`): the caller does so only while no
+    /// pole is near that circle, and still tests it on the candidate's poles.
     fn ccl_step(
         &mut self,
         blocks: &[AffineBlock],
         region: &Region,
         lin: &Lyapunov,
         margin: f64,
+        use_r: bool,
     ) -> SdpOutcome;
 }
 
@@ -373,6 +376,7 @@ impl SdpBackend for Clarabel {
         region: &Region,
         lin: &Lyapunov,
         margin: f64,
+        use_r: bool,
     ) -> SdpOutcome {
         let nth = blocks.first().map_or(0, |b| b.ai.len());
         // variable layout
@@ -380,8 +384,11 @@ impl SdpBackend for Clarabel {
         let mut n_var = nth;
         for b in blocks {
             let t = tri(b.dim());
-            let mut pair = [(0, 0); 2];
-            for slot in pair.iter_mut() {
+            let mut pair = [(usize::MAX, usize::MAX); 2];
+            for (l, slot) in pair.iter_mut().enumerate() {
+                if l == 0 && !use_r {
+                    continue;
+                }
                 *slot = (n_var, n_var + t);
                 n_var += 2 * t;
             }
@@ -393,6 +400,9 @@ impl SdpBackend for Clarabel {
         for (bi, b) in blocks.iter().enumerate() {
             let m = b.dim();
             for (l, &(c, s)) in discs.iter().enumerate() {
+                if l == 0 && !use_r {
+                    continue;
+                }
                 let (pb, qb) = base[bi][l];
                 // objective: tr(P Qk) + tr(Q Pk)
                 for j in 0..m {
@@ -441,26 +451,29 @@ impl SdpBackend for Clarabel {
         let (status, x, obj, iters, time, ncones) = solve(n_var, cost, bld, self.verbose);
         let usable = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
             && x.iter().all(|v| v.is_finite());
+        let pick = |bi: usize, l: usize, q: bool, m: usize| -> DMatrix<f64> {
+            let (pb, qb) = base[bi][l];
+            if pb == usize::MAX {
+                // disc left out of this SDP: keep the linearization point's matrices
+                if q {
+                    lin.q[bi][l].clone()
+                } else {
+                    lin.p[bi][l].clone()
+                }
+            } else {
+                sym_from(&x, if q { qb } else { pb }, m)
+            }
+        };
         let lyap = usable.then(|| Lyapunov {
             p: blocks
                 .iter()
                 .enumerate()
-                .map(|(bi, b)| {
-                    [
-                        sym_from(&x, base[bi][0].0, b.dim()),
-                        sym_from(&x, base[bi][1].0, b.dim()),
-                    ]
-                })
+                .map(|(bi, b)| [pick(bi, 0, false, b.dim()), pick(bi, 1, false, b.dim())])
                 .collect(),
             q: blocks
                 .iter()
                 .enumerate()
-                .map(|(bi, b)| {
-                    [
-                        sym_from(&x, base[bi][0].1, b.dim()),
-                        sym_from(&x, base[bi][1].1, b.dim()),
-                    ]
-                })
+                .map(|(bi, b)| [pick(bi, 0, true, b.dim()), pick(bi, 1, true, b.dim())])
                 .collect(),
         });
         SdpOutcome {

@@ -5,18 +5,21 @@
 //! sector of damping `zeta`, and its decay bound is `sigma = -(1 - s) a`. A pole `z = x + iy`
 //! lies in `D(-a, s a)` iff `zeta^2 a^2 + 2 x a + |z|^2 <= 0`, i.e. `a` in
 //! `[a_lo(z), a_hi(z)]` (real roots exist iff the pole's damping is >= zeta). All poles fit one
-//! disc iff `max a_lo <= min a_hi`, and the best certified decay uses `a = min a_hi`. The
-//! refinement maximises `min a_hi` over (F, G, K, H) by a nonsmooth pattern search (Nelder-Mead
-//! with restarts) on the poles alone — cheap at any N — with penalties keeping every pole's
-//! modulus below `r`, the disc feasible and eig(F) apart from the integrator stable. Whatever
-//! it finds is then certified by the convex SDP in the P's alone (`certify`).
+//! disc iff `max a_lo <= min a_hi`, and the best certified decay uses `a = min a_hi`.
+//!
+//! The refinement is a nonsmooth optimisation over (F, G, K, H) on the poles alone, in the
+//! spirit of HIFOO: for a disc parameter `a` it minimises the largest normalised violation of
+//! `|z + a| <= s a`, `|z| <= r` and the stability of eig(F) apart from the integrator
+//! (Nelder-Mead with restarts: each evaluation is N-1 eigenvalue problems of size 2n+q, cheap at
+//! any N), and a continuation grows `a` while that succeeds (bisection on failure). Whatever it
+//! finds is then certified by the convex SDP in the P's alone (`certify`).
 
 use std::time::Instant;
 
 use formation_core::linalg::C64;
-use formation_core::{Controller, PoleAnalysis, Region};
+use formation_core::{Controller, Region};
 
-use crate::ccl::{block_poles, Iteration};
+use crate::ccl::{self, Iteration};
 use crate::error::Result;
 use crate::lmi::{AffineBlock, ParamSpace};
 
@@ -29,8 +32,12 @@ pub struct RefineResult {
     pub sigma_before: f64,
     /// After.
     pub sigma_after: f64,
-    /// Objective evaluations.
+    /// Objective evaluations (each N-1 small eigenvalue problems).
     pub evaluations: usize,
+    /// CCL counters of the refinement.
+    pub stats: ccl::Stats,
+    /// Why it stopped.
+    pub stop_reason: String,
     /// History entries (one per restart).
     pub history: Vec<Iteration>,
     /// Seconds.
@@ -81,61 +88,6 @@ pub fn best_disc(poles: &[C64], zeta: f64) -> Option<f64> {
     (lo <= hi && hi.is_finite()).then_some(hi)
 }
 
-struct Objective<'a> {
-    space: &'a ParamSpace,
-    blocks: &'a [AffineBlock],
-    r: f64,
-    zeta: f64,
-    evals: usize,
-}
-
-impl Objective<'_> {
-    /// Smaller is better: `-min a_hi` plus penalties.
-    fn value(&mut self, theta: &[f64]) -> f64 {
-        self.evals += 1;
-        let Ok(poles) = block_poles(self.blocks, theta) else {
-            return f64::INFINITY;
-        };
-        let c = self.space.controller(theta);
-        let fab = formation_core::poles::non_integrator_abscissa(&c).unwrap_or(f64::INFINITY);
-        let z2 = self.zeta * self.zeta;
-        let mut lo: f64 = 0.0;
-        let mut hi = f64::INFINITY;
-        let mut pen = 0.0;
-        let rmax = 0.97 * self.r;
-        for z in &poles {
-            let m = z.norm();
-            if m > rmax {
-                pen += (m - rmax) * 10.0;
-            }
-            let x = z.re;
-            // damping shortfall and instability
-            let d = if m > 0.0 { -x / m } else { 0.0 };
-            if d < self.zeta + 1e-3 {
-                pen += (self.zeta + 1e-3 - d) * 100.0 * (1.0 + m);
-                continue;
-            }
-            let disc = (x * x - z2 * m * m).max(0.0).sqrt();
-            let l = (-x - disc) / z2;
-            let h = (-x + disc) / z2;
-            lo = lo.max(l);
-            hi = hi.min(h);
-        }
-        if fab > -0.05 {
-            pen += (fab + 0.05) * 100.0;
-        }
-        if !hi.is_finite() {
-            return 1e9 + pen;
-        }
-        if lo > 0.98 * hi {
-            pen += (lo - 0.98 * hi) * 10.0;
-        }
-        let sigma = -(1.0 - (1.0 - z2).sqrt()) * hi;
-        sigma + pen
-    }
-}
-
-/// Nelder-Mead on `f` from `x0` with initial scale `scale`, `max_evals` evaluations.
 fn nelder_mead(
     f: &mut dyn FnMut(&[f64]) -> f64,
     x0: &[f64],
@@ -209,99 +161,184 @@ fn nelder_mead(
     (simplex[best].clone(), vals[best])
 }
 
-/// Runs the refinement from `start` for bandwidth `r` and damping floor `zeta`.
+/// The minimax objective for disc parameter `a`: the largest normalised violation of
+/// `|z + a| <= s a` (disc of floor zeta), `|z| <= 0.98 r` and `max Re eig(F~) <= -0.05`
+/// (eig(F) apart from the integrator). Negative means every constraint holds with margin.
+fn violation(
+    space: &ParamSpace,
+    blocks: &[AffineBlock],
+    theta: &[f64],
+    a: f64,
+    s: f64,
+    r: f64,
+) -> f64 {
+    let Ok(poles) = ccl::block_poles(blocks, theta) else {
+        return f64::INFINITY;
+    };
+    let mut v = f64::NEG_INFINITY;
+    for z in &poles {
+        v = v.max(((z + C64::new(a, 0.0)).norm() - s * a) / (s * a));
+        v = v.max((z.norm() - 0.98 * r) / r);
+    }
+    let c = space.controller(theta);
+    let fab = formation_core::poles::non_integrator_abscissa(&c).unwrap_or(f64::INFINITY);
+    v.max((fab + 0.05) / 10.0)
+}
+
+/// Runs the refinement from `start` (whose poles lie in `region`) with damping floor `zeta`,
+/// keeping `region.r()`: continuation on the disc parameter `a` (decay `-(1-s) a`), each
+/// stage a Nelder-Mead minimisation (with restarts) of the minimax violation, growing `a` by
+/// 15 % after a success and bisecting after a failure.
 pub fn refine(
     space: &ParamSpace,
     blocks: &[AffineBlock],
     start: &Controller,
-    r: f64,
+    region: Region,
     zeta: f64,
     max_iterations: usize,
-    first_index: usize,
+    progress: ccl::Progress<'_>,
     t0: Instant,
 ) -> Result<RefineResult> {
     let t1 = Instant::now();
-    let mut obj = Objective {
-        space,
-        blocks,
-        r,
-        zeta,
-        evals: 0,
-    };
-    let theta0 = space.theta(start);
-    let poles0 = block_poles(blocks, &theta0)?;
     let s = (1.0 - zeta * zeta).sqrt();
+    let r = region.r();
+    let theta0 = space.theta(start);
+    let poles0 = ccl::block_poles(blocks, &theta0)?;
     let sigma_before = best_disc(&poles0, zeta).map_or(f64::INFINITY, |a| -(1.0 - s) * a);
-    let mut best = theta0.clone();
-    let mut best_val = obj.value(&best);
-    let mut history = Vec::new();
-    let restarts = (max_iterations / 50).max(1);
-    let mut scale_factor = 0.3;
-    for k in 0..restarts {
-        let scale: Vec<f64> = best
-            .iter()
-            .map(|x| scale_factor * x.abs().max(0.1))
-            .collect();
-        let (x, v) = nelder_mead(&mut |th| obj.value(th), &best, &scale, 4000);
-        if v < best_val - 1e-9 {
-            best = x;
-            best_val = v;
-        } else {
-            scale_factor *= 0.6;
+    let maxmod = poles0.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let mut evals = 0usize;
+    let minimise = |theta: &[f64], a: f64, evals: &mut usize| -> (Vec<f64>, f64) {
+        let mut best = theta.to_vec();
+        let mut best_v = violation(space, blocks, &best, a, s, r);
+        let mut scale_factor = 0.2;
+        for _ in 0..4 {
+            let scale: Vec<f64> = best
+                .iter()
+                .map(|x| scale_factor * x.abs().max(0.05))
+                .collect();
+            let mut count = 0usize;
+            let (x, v) = nelder_mead(
+                &mut |th| {
+                    count += 1;
+                    violation(space, blocks, th, a, s, r)
+                },
+                &best,
+                &scale,
+                3000,
+            );
+            *evals += count;
+            if v < best_v - 1e-9 {
+                best = x;
+                best_v = v;
+            } else {
+                scale_factor *= 0.5;
+            }
+            if best_v < -0.02 {
+                break;
+            }
         }
-        let poles = block_poles(blocks, &best)?;
-        let c = space.controller(&best);
-        let pa = PoleAnalysis::new(poles.clone(), &c)?;
-        let a = best_disc(&poles, zeta).unwrap_or(f64::NAN);
-        history.push(Iteration {
-            iteration: first_index + k,
+        (best, best_v)
+    };
+    // start: the current best disc; when the poles fit no disc of this floor yet, first find
+    // one (phase 1: the disc parameter joins the search, as ln a)
+    let mut theta = theta0.clone();
+    let mut a = match best_disc(&poles0, zeta) {
+        Some(a) => a,
+        None => {
+            let mut x0 = theta0.clone();
+            x0.push((maxmod / (1.0 + s)).max(1e-3).ln());
+            let n = theta0.len();
+            let mut scale: Vec<f64> = theta0.iter().map(|x| 0.2 * x.abs().max(0.05)).collect();
+            scale.push(0.3);
+            let mut best = x0;
+            for _ in 0..6 {
+                let (x, v) = nelder_mead(
+                    &mut |xa| {
+                        evals += 1;
+                        violation(space, blocks, &xa[..n], xa[n].exp(), s, r)
+                    },
+                    &best,
+                    &scale,
+                    4000,
+                );
+                best = x;
+                if v < -0.01 {
+                    break;
+                }
+            }
+            theta = best[..n].to_vec();
+            best[n].exp()
+        }
+    };
+    let mut accepted_a: Option<f64> = None;
+    let mut history = Vec::new();
+    let mut fail_hi: Option<f64> = None;
+    for k in 0..max_iterations.max(1) {
+        let (th, v) = minimise(&theta, a, &mut evals);
+        let ok = v < -1e-4;
+        let poles = ccl::block_poles(blocks, if ok { &th } else { &theta })?;
+        let c = space.controller(if ok { &th } else { &theta });
+        let pa = formation_core::PoleAnalysis::new(poles.clone(), &c)?;
+        let it = Iteration {
+            iteration: k + 1,
             stage: "refine".into(),
             region: [r, -a, s * a],
-            accepted: true,
+            accepted: ok,
             ccl_steps: 0,
             dominant_pole_real: pa.dominant_pole_real,
             worst_damping: pa.worst_damping,
             max_modulus: pa.max_modulus,
             poles: poles.iter().map(|z| [z.re, z.im]).collect(),
             elapsed: t0.elapsed().as_secs_f64(),
-            solver_notes: vec![],
-        });
-        if scale_factor < 1e-4 {
-            break;
-        }
-    }
-    let poles = block_poles(blocks, &best)?;
-    let c = space.controller(&best);
-    let fab = formation_core::poles::non_integrator_abscissa(&c)?;
-    let max_mod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let accepted = match best_disc(&poles, zeta) {
-        Some(a) if fab < 0.0 && max_mod < r => {
-            // back off the disc slightly so every pole is strictly inside: a in (lo, hi)
-            let lo = poles
-                .iter()
-                .filter_map(|z| interval(*z, zeta))
-                .map(|x| x.0)
-                .fold(0.0, f64::max);
-            let a_cert = a - 1e-6 * (a - lo).max(0.0) - 1e-9 * a;
-            let sigma = -(1.0 - s) * a_cert;
-            if sigma < sigma_before {
-                Region::new(r, -a_cert, s * a_cert, "refine", "region")
-                    .ok()
-                    .map(|reg| (c.clone(), reg))
-            } else {
-                None
+            solver_notes: vec![format!("violation {v:.3e}")],
+        };
+        progress(&it);
+        history.push(it);
+        if ok {
+            theta = th;
+            accepted_a = Some(a);
+            a = match fail_hi {
+                Some(hi) => 0.5 * (a + hi),
+                None => a * 1.15,
+            };
+        } else {
+            fail_hi = Some(a);
+            match accepted_a {
+                Some(lo) => a = 0.5 * (lo + a),
+                None => a *= 0.9,
             }
         }
-        _ => None,
-    };
+        if let (Some(lo), Some(hi)) = (accepted_a, fail_hi) {
+            if (hi - lo) / lo < 2e-3 {
+                break;
+            }
+        }
+    }
+    let accepted = accepted_a.and_then(|a| {
+        let sigma = -(1.0 - s) * a;
+        (sigma < sigma_before)
+            .then(|| {
+                Region::new(r, -a, s * a, "refine", "region")
+                    .ok()
+                    .map(|reg| (space.controller(&theta), reg))
+            })
+            .flatten()
+    });
     let sigma_after = accepted
         .as_ref()
         .map_or(sigma_before, |(_, reg)| reg.sigma());
+    let stop_reason = match (accepted_a, fail_hi) {
+        (Some(lo), Some(hi)) => format!("disc parameter bracketed in [{lo:.4}, {hi:.4}]"),
+        (Some(_), None) => "iteration limit reached while still improving".into(),
+        _ => "no disc of the requested damping floor was reached".into(),
+    };
     Ok(RefineResult {
         accepted,
         sigma_before,
         sigma_after,
-        evaluations: obj.evals,
+        evaluations: evals,
+        stats: ccl::Stats::default(),
+        stop_reason,
         history,
         seconds: t1.elapsed().as_secs_f64(),
     })

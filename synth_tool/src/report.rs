@@ -60,7 +60,10 @@ pub fn write_report(
     write_file(&dir.join("poles.svg"), &poles)?;
     let conv = render_convergence_svg(&convergence_figure(formation, out));
     write_file(&dir.join("convergence.svg"), &conv)?;
-    write_file(&dir.join("report.md"), &render_markdown(formation, out, initial))?;
+    write_file(
+        &dir.join("report.md"),
+        &render_markdown(formation, out, initial),
+    )?;
     Ok(())
 }
 
@@ -85,6 +88,15 @@ fn num(v: f64, prec: usize) -> String {
     match s.strip_prefix('-') {
         Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
         _ => s,
+    }
+}
+
+/// Like [`num`], but `–` for a non-finite value (figure texts).
+fn num_d(v: f64, prec: usize) -> String {
+    if v.is_finite() {
+        num(v, prec)
+    } else {
+        "–".into()
     }
 }
 
@@ -147,18 +159,19 @@ fn finite_range(vals: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
 
 // ------------------------------------------------------------------------------ axes
 
-/// A "nice" step (1, 2 or 5 times a power of ten) not smaller than `raw`.
+/// The "nice" step (1, 2 or 5 times a power of ten) nearest to `raw` (Heckbert's rounding:
+/// at most 1.5 times as many ticks as asked for, and at least 0.7 times).
 fn nice_step(raw: f64) -> f64 {
     if !(raw.is_finite() && raw > 0.0) {
         return 1.0;
     }
     let base = 10f64.powf(raw.log10().floor());
     let m = raw / base;
-    let n = if m <= 1.0 + 1e-9 {
+    let n = if m < 1.5 {
         1.0
-    } else if m <= 2.0 + 1e-9 {
+    } else if m < 3.0 {
         2.0
-    } else if m <= 5.0 + 1e-9 {
+    } else if m < 7.0 {
         5.0
     } else {
         10.0
@@ -177,7 +190,10 @@ struct Ticks {
 /// With `integer`, the step is at least 1 (iteration axes).
 fn nice_ticks(lo: f64, hi: f64, target: usize, integer: bool) -> Ticks {
     if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
-        return Ticks { step: 1.0, values: Vec::new() };
+        return Ticks {
+            step: 1.0,
+            values: Vec::new(),
+        };
     }
     let mut step = nice_step((hi - lo) / target.max(1) as f64);
     if integer {
@@ -196,22 +212,20 @@ fn nice_ticks(lo: f64, hi: f64, target: usize, integer: bool) -> Ticks {
     Ticks { step, values }
 }
 
-/// `[lo, hi]` of the finite `vals`, padded by 5 % and widened to tick multiples; a single value
-/// gets a unit-sized interval, no value `[0, 1]`.
-fn nice_range(vals: impl IntoIterator<Item = f64>, target: usize) -> (f64, f64) {
-    let (lo, hi) = match finite_range(vals) {
-        None => return (0.0, 1.0),
+/// `[lo, hi]` of the finite `vals` padded by 6 % each side; a single value gets a small
+/// interval around it, no value `[0, 1]`.
+fn padded_range(vals: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    match finite_range(vals) {
+        None => (0.0, 1.0),
         Some((lo, hi)) if hi - lo <= 1e-12 * (1.0 + lo.abs()) => {
             let d = (0.1 * lo.abs()).max(0.05);
             (lo - d, hi + d)
         }
         Some((lo, hi)) => {
-            let pad = 0.05 * (hi - lo);
+            let pad = 0.06 * (hi - lo);
             (lo - pad, hi + pad)
         }
-    };
-    let step = nice_step((hi - lo) / target.max(1) as f64);
-    ((lo / step).floor() * step, (hi / step).ceil() * step)
+    }
 }
 
 /// Label of tick `v` on an axis of step `step`: as many decimals as the step needs.
@@ -263,8 +277,16 @@ impl Frame {
 /// equal scales on both axes (circles stay circles): the short side is widened, centred.
 fn fit_equal(area: [f64; 4], xr: (f64, f64), yr: (f64, f64)) -> Frame {
     let [left, top, width, height] = area;
-    let (mut x0, mut x1) = if xr.1 > xr.0 { xr } else { (xr.0 - 1.0, xr.0 + 1.0) };
-    let (mut y0, mut y1) = if yr.1 > yr.0 { yr } else { (yr.0 - 1.0, yr.0 + 1.0) };
+    let (mut x0, mut x1) = if xr.1 > xr.0 {
+        xr
+    } else {
+        (xr.0 - 1.0, xr.0 + 1.0)
+    };
+    let (mut y0, mut y1) = if yr.1 > yr.0 {
+        yr
+    } else {
+        (yr.0 - 1.0, yr.0 + 1.0)
+    };
     let k = (width / (x1 - x0)).min(height / (y1 - y0));
     let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
     let (hx, hy) = (0.5 * width / k, 0.5 * height / k);
@@ -272,7 +294,16 @@ fn fit_equal(area: [f64; 4], xr: (f64, f64), yr: (f64, f64)) -> Frame {
     x1 = cx + hx;
     y0 = cy - hy;
     y1 = cy + hy;
-    Frame { left, top, width, height, x0, x1, y0, y1 }
+    Frame {
+        left,
+        top,
+        width,
+        height,
+        x0,
+        x1,
+        y0,
+        y1,
+    }
 }
 
 /// SVG path data through the points mapped to pixels, one subpath per run of finite points;
@@ -298,11 +329,24 @@ fn path_data(pts: &[(f64, f64)], map: impl Fn(f64, f64) -> (f64, f64)) -> String
 }
 
 fn line(s: &mut String, x1: f64, y1: f64, x2: f64, y2: f64, attrs: &str) {
-    wl!(s, r#"<line x1="{}" y1="{}" x2="{}" y2="{}" {attrs}/>"#, c(x1), c(y1), c(x2), c(y2));
+    wl!(
+        s,
+        r#"<line x1="{}" y1="{}" x2="{}" y2="{}" {attrs}/>"#,
+        c(x1),
+        c(y1),
+        c(x2),
+        c(y2)
+    );
 }
 
 fn text(s: &mut String, x: f64, y: f64, attrs: &str, body: &str) {
-    wl!(s, r#"<text x="{}" y="{}" {attrs}>{}</text>"#, c(x), c(y), xml_escape(body));
+    wl!(
+        s,
+        r#"<text x="{}" y="{}" {attrs}>{}</text>"#,
+        c(x),
+        c(y),
+        xml_escape(body)
+    );
 }
 
 fn svg_open(s: &mut String, width: f64, height: f64, title: &str) {
@@ -313,8 +357,19 @@ fn svg_open(s: &mut String, width: f64, height: f64, title: &str) {
         h = c(height)
     );
     wl!(s, "<title>{}</title>", xml_escape(title));
-    wl!(s, r##"<rect x="0" y="0" width="{}" height="{}" fill="#ffffff"/>"##, c(width), c(height));
-    text(s, width / 2.0, 26.0, r#"text-anchor="middle" font-size="16" font-weight="bold""#, title);
+    wl!(
+        s,
+        r##"<rect x="0" y="0" width="{}" height="{}" fill="#ffffff"/>"##,
+        c(width),
+        c(height)
+    );
+    text(
+        s,
+        width / 2.0,
+        26.0,
+        r#"text-anchor="middle" font-size="16" font-weight="bold""#,
+        title,
+    );
 }
 
 /// Light grid lines at the ticks.
@@ -349,14 +404,32 @@ fn draw_axes(s: &mut String, f: &Frame, xt: &Ticks, yt: &Ticks, xlabel: &str, yl
     wl!(s, "</g>");
     wl!(s, r#"<g font-size="11">"#);
     for &x in &xt.values {
-        text(s, f.px(x), f.bottom() + 17.0, r#"text-anchor="middle""#, &tick_label(x, xt.step));
+        text(
+            s,
+            f.px(x),
+            f.bottom() + 17.0,
+            r#"text-anchor="middle""#,
+            &tick_label(x, xt.step),
+        );
     }
     for &y in &yt.values {
-        text(s, f.left - 8.0, f.py(y) + 4.0, r#"text-anchor="end""#, &tick_label(y, yt.step));
+        text(
+            s,
+            f.left - 8.0,
+            f.py(y) + 4.0,
+            r#"text-anchor="end""#,
+            &tick_label(y, yt.step),
+        );
     }
     wl!(s, "</g>");
     if !xlabel.is_empty() {
-        text(s, f.left + f.width / 2.0, f.bottom() + 34.0, r#"text-anchor="middle""#, xlabel);
+        text(
+            s,
+            f.left + f.width / 2.0,
+            f.bottom() + 34.0,
+            r#"text-anchor="middle""#,
+            xlabel,
+        );
     }
     if !ylabel.is_empty() {
         let (x, y) = (f.left - 44.0, f.top + f.height / 2.0);
@@ -475,7 +548,12 @@ fn pole_figure(formation: &Formation, out: &SynthOutput, initial: &PoleAnalysis)
         damping_floor: out.damping_floor,
         initial_poles: pairs(&initial.poles),
         final_poles: pairs(&out.analysis.poles),
-        frames: out.history.iter().filter(|it| it.accepted).map(|it| it.poles.clone()).collect(),
+        frames: out
+            .history
+            .iter()
+            .filter(|it| it.accepted)
+            .map(|it| it.poles.clone())
+            .collect(),
         dominant: [initial.dominant_pole_real, out.analysis.dominant_pole_real],
     }
 }
@@ -488,7 +566,7 @@ fn valid_region(g: &[f64; 3]) -> bool {
 fn cross_marks(f: &Frame, pts: &[[f64; 2]], h: f64) -> String {
     let mut d = String::new();
     for p in pts {
-        if !(p[0].is_finite() && p[1].is_finite()) || !f.contains(p[0], p[1]) {
+        if !(p[0].is_finite() && p[1].is_finite() && f.contains(p[0], p[1])) {
             continue;
         }
         let (x, y) = (f.px(p[0]), f.py(p[1]));
@@ -508,8 +586,15 @@ fn zoom_x_range(dominant: [f64; 2]) -> (f64, f64) {
 }
 
 /// Draws one complex-plane panel (`id` keeps the clip ids of the panels apart).
-fn draw_plane(s: &mut String, fig: &PoleFigure, f: &Frame, id: &str, mark: f64, zoom: Option<&Frame>) {
-    let tx = nice_ticks(f.x0, f.x1, ((f.width / 70.0) as usize).max(2), false);
+fn draw_plane(
+    s: &mut String,
+    fig: &PoleFigure,
+    f: &Frame,
+    id: &str,
+    mark: f64,
+    zoom: Option<&Frame>,
+) {
+    let tx = nice_ticks(f.x0, f.x1, ((f.width / 45.0) as usize).max(3), false);
     let ty = nice_ticks(f.y0, f.y1, ((f.height / 60.0) as usize).max(2), false);
     clip_rect(s, &format!("{id}-area"), f);
     wl!(s, r#"<g clip-path="url(#{id}-area)">"#);
@@ -535,7 +620,10 @@ fn draw_plane(s: &mut String, fig: &PoleFigure, f: &Frame, id: &str, mark: f64, 
     let axis = r##"stroke="#808080" stroke-width="0.8""##;
     line(s, f.px(0.0), f.top, f.px(0.0), f.bottom(), axis);
     line(s, f.left, f.py(0.0), f.right(), f.py(0.0), axis);
-    if let Some(z) = fig.damping_floor.filter(|z| z.is_finite() && (0.0..1.0).contains(z)) {
+    if let Some(z) = fig
+        .damping_floor
+        .filter(|z| z.is_finite() && (0.0..1.0).contains(z))
+    {
         let len = 4.0 * (f.x1 - f.x0).abs().max((f.y1 - f.y0).abs());
         let (x, y) = (-z * len, (1.0 - z * z).sqrt() * len);
         let attrs = format!(r#"stroke="{FLOOR_RED}" stroke-width="1" stroke-dasharray="2 3""#);
@@ -600,10 +688,16 @@ fn draw_plane(s: &mut String, fig: &PoleFigure, f: &Frame, id: &str, mark: f64, 
         s.push_str(&paths);
         wl!(s, "</g>");
     }
-    for (pts, colour) in [(&fig.initial_poles, INITIAL_GREY), (&fig.final_poles, FINAL_DARK)] {
+    for (pts, colour) in [
+        (&fig.initial_poles, INITIAL_GREY),
+        (&fig.final_poles, FINAL_DARK),
+    ] {
         let d = cross_marks(f, pts, mark);
         if !d.is_empty() {
-            wl!(s, r#"<path d="{d}" fill="none" stroke="{colour}" stroke-width="1.8"/>"#);
+            wl!(
+                s,
+                r#"<path d="{d}" fill="none" stroke="{colour}" stroke-width="1.8"/>"#
+            );
         }
     }
     wl!(s, "</g>");
@@ -617,11 +711,19 @@ fn render_poles_svg(fig: &PoleFigure) -> String {
     // full view: every circle and every pole
     let mut xs = Vec::new();
     let mut ys = Vec::new();
-    for g in std::iter::once(fig.final_region).chain(fig.initial_region).filter(valid_region) {
+    for g in std::iter::once(fig.final_region)
+        .chain(fig.initial_region)
+        .filter(valid_region)
+    {
         xs.extend([-g[0], g[0], g[1] - g[2], g[1] + g[2]]);
         ys.extend([g[0], g[2]]);
     }
-    for p in fig.initial_poles.iter().chain(&fig.final_poles).chain(fig.frames.iter().flatten()) {
+    for p in fig
+        .initial_poles
+        .iter()
+        .chain(&fig.final_poles)
+        .chain(fig.frames.iter().flatten())
+    {
         if p[0].is_finite() && p[1].is_finite() {
             xs.push(p[0]);
             ys.push(p[1].abs());
@@ -637,15 +739,32 @@ fn render_poles_svg(fig: &PoleFigure) -> String {
     );
     let zx = zoom_x_range(fig.dominant);
     let zoom = fit_equal([600.0, 52.0, 180.0, 478.0], zx, (0.0, 0.0));
-    text(&mut s, main.left, main.top - 8.0, r#"font-size="12""#, "Full view");
-    text(&mut s, zoom.left, zoom.top - 8.0, r#"font-size="12""#, "Zoom on the dominant poles");
+    text(
+        &mut s,
+        main.left,
+        main.top - 8.0,
+        r#"font-size="12""#,
+        "Full view",
+    );
+    text(
+        &mut s,
+        zoom.left,
+        zoom.top - 8.0,
+        r#"font-size="12""#,
+        "Zoom on the dominant poles",
+    );
     draw_plane(&mut s, fig, &main, "main", 3.0, Some(&zoom));
     draw_plane(&mut s, fig, &zoom, "zoom", 4.0, None);
 
     // legend
     let (lx, mut ly) = (72.0, 412.0);
     let mut item = |s: &mut String, swatch: &str, label: &str| {
-        wl!(s, r#"<g transform="translate({} {})">{swatch}</g>"#, c(lx), c(ly));
+        wl!(
+            s,
+            r#"<g transform="translate({} {})">{swatch}</g>"#,
+            c(lx),
+            c(ly)
+        );
         text(s, lx + 34.0, ly + 4.0, "", label);
         ly += 20.0;
     };
@@ -656,7 +775,9 @@ fn render_poles_svg(fig: &PoleFigure) -> String {
     );
     item(
         &mut s,
-        &format!(r##"<rect x="0" y="-6" width="26" height="12" fill="{REGION_FILL}" stroke="none"/>"##),
+        &format!(
+            r##"<rect x="0" y="-6" width="26" height="12" fill="{REGION_FILL}" stroke="none"/>"##
+        ),
         "final region (intersection)",
     );
     item(
@@ -665,41 +786,83 @@ fn render_poles_svg(fig: &PoleFigure) -> String {
         "initial disc D(qc, ρ)",
     );
     let mark = |colour: &str| {
-        format!(r#"<path d="M9 -4L17 4M9 4L17 -4" fill="none" stroke="{colour}" stroke-width="1.8"/>"#)
+        format!(
+            r#"<path d="M9 -4L17 4M9 4L17 -4" fill="none" stroke="{colour}" stroke-width="1.8"/>"#
+        )
     };
     item(&mut s, &mark(INITIAL_GREY), "initial poles");
     item(&mut s, &mark(FINAL_DARK), "final poles");
     item(
         &mut s,
         r##"<line x1="0" y1="0" x2="26" y2="0" stroke="#000000" stroke-width="0.7"/>"##,
-        &format!("pole paths ({} accepted iterations)", fig.frames.len()),
+        &format!("pole paths ({} iterations)", fig.frames.len()),
     );
     if let Some(z) = fig.damping_floor {
         item(
             &mut s,
-            &format!(r#"<line x1="0" y1="0" x2="26" y2="0" stroke="{FLOOR_RED}" stroke-dasharray="2 3"/>"#),
-            &format!("damping floor ζ = {}", num(z, 3)),
+            &format!(
+                r#"<line x1="0" y1="0" x2="26" y2="0" stroke="{FLOOR_RED}" stroke-dasharray="2 3"/>"#
+            ),
+            &format!("damping floor ζ = {}", num_d(z, 3)),
         );
     }
 
     // region summary
-    let (tx, mut ty) = (330.0, 412.0);
+    let (tx, mut ty) = (345.0, 412.0);
     let mut line_t = |s: &mut String, body: &str, bold: bool| {
-        let attrs = if bold { r#"font-size="11" font-weight="bold""# } else { r#"font-size="11""# };
+        let attrs = if bold {
+            r#"font-size="11" font-weight="bold""#
+        } else {
+            r#"font-size="11""#
+        };
         text(s, tx, ty + 4.0, attrs, body);
         ty += 16.0;
     };
     let g = fig.final_region;
     line_t(&mut s, "Final region (rad/s)", true);
-    line_t(&mut s, &format!("r = {}, qc = {}, ρ = {}", num(g[0], 2), num(g[1], 2), num(g[2], 3)), false);
-    line_t(&mut s, &format!("σ = qc + ρ = {}", num(g[1] + g[2], 3)), false);
+    line_t(
+        &mut s,
+        &format!(
+            "r = {}, qc = {}, ρ = {}",
+            num_d(g[0], 2),
+            num_d(g[1], 2),
+            num_d(g[2], 3)
+        ),
+        false,
+    );
+    line_t(
+        &mut s,
+        &format!("σ = qc + ρ = {}", num_d(g[1] + g[2], 3)),
+        false,
+    );
     if let Some(g0) = fig.initial_region {
         line_t(&mut s, "Initial region (rad/s)", true);
-        line_t(&mut s, &format!("r = {}, qc = {}, ρ = {}", num(g0[0], 2), num(g0[1], 2), num(g0[2], 3)), false);
-        line_t(&mut s, &format!("σ = qc + ρ = {}", num(g0[1] + g0[2], 3)), false);
+        line_t(
+            &mut s,
+            &format!(
+                "r = {}, qc = {}, ρ = {}",
+                num_d(g0[0], 2),
+                num_d(g0[1], 2),
+                num_d(g0[2], 3)
+            ),
+            false,
+        );
+        line_t(
+            &mut s,
+            &format!("σ = qc + ρ = {}", num_d(g0[1] + g0[2], 3)),
+            false,
+        );
     }
     line_t(&mut s, "Dominant pole real part (rad/s)", true);
-    line_t(&mut s, &format!("{} → {}", num(fig.dominant[0], 3), num(fig.dominant[1], 3)), false);
+    line_t(
+        &mut s,
+        &format!(
+            "{} → {}",
+            num_d(fig.dominant[0], 3),
+            num_d(fig.dominant[1], 3)
+        ),
+        false,
+    );
     wl!(s, "</svg>");
     s
 }
@@ -730,7 +893,10 @@ fn convergence_figure(formation: &Formation, out: &SynthOutput) -> ConvergenceFi
         sigma: acc.iter().map(|it| it.region[1] + it.region[2]).collect(),
         damping: acc.iter().map(|it| it.worst_damping).collect(),
         damping_floor: out.damping_floor,
-        refine_start: acc.iter().find(|it| it.stage == "refine").map(|it| it.iteration as f64),
+        refine_start: acc
+            .iter()
+            .find(|it| it.stage == "refine")
+            .map(|it| it.iteration as f64),
     }
 }
 
@@ -752,8 +918,14 @@ fn draw_series_panel(
     series: &[Series<'_>],
 ) {
     let tx = nice_ticks(f.x0, f.x1, 10, true);
-    let ty = nice_ticks(f.y0, f.y1, 5, false);
-    text(s, f.left, f.top - 8.0, r#"font-size="12" font-weight="bold""#, title);
+    let ty = nice_ticks(f.y0, f.y1, 6, false);
+    text(
+        s,
+        f.left,
+        f.top - 8.0,
+        r#"font-size="12" font-weight="bold""#,
+        title,
+    );
     // legend, right-aligned above the panel
     let mut lx = f.right() - 180.0 * series.len() as f64;
     for se in series {
@@ -765,12 +937,30 @@ fn draw_series_panel(
     draw_grid(s, f, &tx, &ty);
     wl!(s, r#"<g clip-path="url(#{id}-area)">"#);
     if let Some(k) = fig.refine_start.filter(|k| k.is_finite()) {
-        line(s, f.px(k), f.top, f.px(k), f.bottom(), r##"stroke="#707070" stroke-width="1" stroke-dasharray="4 3""##);
-        text(s, f.px(k) + 4.0, f.top + 14.0, r##"font-size="11" fill="#505050""##, "refine");
+        line(
+            s,
+            f.px(k),
+            f.top,
+            f.px(k),
+            f.bottom(),
+            r##"stroke="#707070" stroke-width="1" stroke-dasharray="4 3""##,
+        );
+        text(
+            s,
+            f.px(k) + 4.0,
+            f.top + 14.0,
+            r##"font-size="11" fill="#505050""##,
+            "refine",
+        );
     }
     let few = fig.k.len() <= 40;
     for se in series {
-        let pts: Vec<(f64, f64)> = fig.k.iter().copied().zip(se.values.iter().copied()).collect();
+        let pts: Vec<(f64, f64)> = fig
+            .k
+            .iter()
+            .copied()
+            .zip(se.values.iter().copied())
+            .collect();
         let d = path_data(&pts, |x, y| (f.px(x), f.py(y)));
         if d.contains('L') {
             wl!(s, r#"<path d="{d}" fill="none" {}/>"#, se.attrs);
@@ -778,7 +968,13 @@ fn draw_series_panel(
         if few || !d.contains('L') {
             for &(x, y) in &pts {
                 if x.is_finite() && y.is_finite() {
-                    wl!(s, r#"<circle cx="{}" cy="{}" r="2.5" fill="{}"/>"#, c(f.px(x)), c(f.py(y)), se.colour);
+                    wl!(
+                        s,
+                        r#"<circle cx="{}" cy="{}" r="2.5" fill="{}"/>"#,
+                        c(f.px(x)),
+                        c(f.py(y)),
+                        se.colour
+                    );
                 }
             }
         }
@@ -797,12 +993,29 @@ fn render_convergence_svg(fig: &ConvergenceFigure) -> String {
         None => (0.0, 1.0),
     };
     let top_vals = fig.dominant.iter().chain(&fig.sigma).copied();
-    let (a0, a1) = nice_range(top_vals, 5);
+    let (a0, a1) = padded_range(top_vals);
     let bottom_vals = fig.damping.iter().copied().chain(fig.damping_floor);
-    let (b0, b1) = nice_range(bottom_vals, 5);
-    let top = Frame { left: 80.0, top: 70.0, width: 690.0, height: 210.0, x0: k0, x1: k1, y0: a0, y1: a1 };
-    let bottom = Frame { top: 345.0, y0: b0, y1: b1, ..top };
-    let floor_vals: Vec<f64> = fig.damping_floor.map(|z| vec![z; fig.k.len()]).unwrap_or_default();
+    let (b0, b1) = padded_range(bottom_vals);
+    let top = Frame {
+        left: 80.0,
+        top: 70.0,
+        width: 690.0,
+        height: 210.0,
+        x0: k0,
+        x1: k1,
+        y0: a0,
+        y1: a1,
+    };
+    let bottom = Frame {
+        top: 345.0,
+        y0: b0,
+        y1: b1,
+        ..top
+    };
+    let floor_vals: Vec<f64> = fig
+        .damping_floor
+        .map(|z| vec![z; fig.k.len()])
+        .unwrap_or_default();
     draw_series_panel(
         &mut s,
         fig,
@@ -836,10 +1049,18 @@ fn render_convergence_svg(fig: &ConvergenceFigure) -> String {
             values: &floor_vals,
             attrs: format!(r#"stroke="{FLOOR_RED}" stroke-width="1.4" stroke-dasharray="6 4""#),
             colour: FLOOR_RED,
-            label: format!("damping floor ζ = {}", num(z, 3)),
+            label: format!("damping floor ζ = {}", num_d(z, 3)),
         });
     }
-    draw_series_panel(&mut s, fig, &bottom, "bottom", "Worst damping cos θ", "cos θ", &bottom_series);
+    draw_series_panel(
+        &mut s,
+        fig,
+        &bottom,
+        "bottom",
+        "Worst damping cos θ",
+        "cos θ",
+        &bottom_series,
+    );
     text(
         &mut s,
         bottom.left + bottom.width / 2.0,
@@ -856,25 +1077,43 @@ fn render_convergence_svg(fig: &ConvergenceFigure) -> String {
 fn matrix_block(s: &mut String, name: &str, m: &DMatrix<f64>) {
     wl!(s, "{name} ({}x{}) =", m.nrows(), m.ncols());
     for i in 0..m.nrows() {
-        let row: Vec<String> = (0..m.ncols()).map(|j| format!("{:>12}", num(m[(i, j)], 6))).collect();
+        let row: Vec<String> = (0..m.ncols())
+            .map(|j| format!("{:>12}", num(m[(i, j)], 6)))
+            .collect();
         wl!(s, "  [{} ]", row.join(""));
     }
 }
 
 fn region_cells(g: Option<[f64; 3]>) -> [String; 4] {
     match g {
-        Some(g) => [num(g[0], 4), num(g[1], 4), num(g[2], 4), num(g[1] + g[2], 4)],
+        Some(g) => [
+            num(g[0], 4),
+            num(g[1], 4),
+            num(g[2], 4),
+            num(g[1] + g[2], 4),
+        ],
         None => ["–".into(), "–".into(), "–".into(), "–".into()],
     }
 }
 
 fn poles_table(s: &mut String, poles: &[formation_core::C64]) {
-    wl!(s, "| # | Re (rad/s) | Im (rad/s) | modulus (rad/s) | damping |");
+    wl!(
+        s,
+        "| # | Re (rad/s) | Im (rad/s) | modulus (rad/s) | damping |"
+    );
     wl!(s, "|---:|---:|---:|---:|---:|");
     for (k, z) in poles.iter().filter(|z| z.im >= 0.0).enumerate() {
         let m = z.norm();
         let d = if m > 0.0 { -z.re / m } else { f64::NAN };
-        wl!(s, "| {} | {} | {} | {} | {} |", k + 1, num(z.re, 4), num(z.im, 4), num(m, 4), num(d, 4));
+        wl!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            k + 1,
+            num(z.re, 4),
+            num(z.im, 4),
+            num(m, 4),
+            num(d, 4)
+        );
     }
 }
 
@@ -902,16 +1141,25 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
     wl!(s, "|---|---|");
     wl!(s, "| agents N | {n} |");
     wl!(s, "| degrees of freedom n | {} |", formation.dof);
-    wl!(s, "| graph fingerprint | `{}` |", formation.graph.fingerprint());
+    wl!(
+        s,
+        "| graph fingerprint | `{}` |",
+        formation.graph.fingerprint()
+    );
     wl!(s, "| sample time (s) | {} |", short(formation.sample_time));
     wl!(s);
-    wl!(s, "Sensing weights α_ij (agent i measures p_i − p_j when α_ij > 0):");
+    wl!(
+        s,
+        "Sensing weights α_ij (agent i measures p_i − p_j when α_ij > 0):"
+    );
     wl!(s);
     let head: Vec<String> = (1..=n).map(|j| format!("j = {j}")).collect();
     wl!(s, "| α_ij | {} |", head.join(" | "));
     wl!(s, "|---|{}", "---:|".repeat(n));
     for i in 0..n {
-        let row: Vec<String> = (0..n).map(|j| short(formation.graph.weight(i, j))).collect();
+        let row: Vec<String> = (0..n)
+            .map(|j| short(formation.graph.weight(i, j)))
+            .collect();
         wl!(s, "| i = {} | {} |", i + 1, row.join(" | "));
     }
     wl!(s);
@@ -924,19 +1172,38 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
     wl!(s);
     wl!(s, "| quantity | initial | final |");
     wl!(s, "|---|---:|---:|");
-    let rows = ["region r (rad/s)", "region qc (rad/s)", "region ρ (rad/s)", "decay bound σ = qc + ρ (rad/s)"];
+    let rows = [
+        "region r (rad/s)",
+        "region qc (rad/s)",
+        "region ρ (rad/s)",
+        "decay bound σ = qc + ρ (rad/s)",
+    ];
     for (k, label) in rows.iter().enumerate() {
         wl!(s, "| {label} | {} | {} |", c0[k], c1[k]);
     }
-    wl!(s, "| damping floor | – | {} |", out.damping_floor.map_or("–".into(), |z| num(z, 4)));
+    wl!(
+        s,
+        "| damping floor | – | {} |",
+        out.damping_floor.map_or("–".into(), |z| num(z, 4))
+    );
     wl!(
         s,
         "| dominant pole real part (rad/s) | {} | {} |",
         num(initial.dominant_pole_real, 4),
         num(out.analysis.dominant_pole_real, 4)
     );
-    wl!(s, "| worst damping | {} | {} |", num(initial.worst_damping, 4), num(out.analysis.worst_damping, 4));
-    wl!(s, "| largest pole modulus (rad/s) | {} | {} |", num(initial.max_modulus, 4), num(out.analysis.max_modulus, 4));
+    wl!(
+        s,
+        "| worst damping | {} | {} |",
+        num(initial.worst_damping, 4),
+        num(out.analysis.worst_damping, 4)
+    );
+    wl!(
+        s,
+        "| largest pole modulus (rad/s) | {} | {} |",
+        num(initial.max_modulus, 4),
+        num(out.analysis.max_modulus, 4)
+    );
     wl!(s);
 
     // certificate
@@ -951,8 +1218,16 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
         num(cert.region[2], 4)
     );
     wl!(s, "- certificate SDP status: {}", cert.sdp_status);
-    wl!(s, "- smallest normalised eigenvalue of the LMIs at the returned P: {}", sci(cert.min_eigenvalue));
-    wl!(s, "- every pole strictly inside the region: {}", yes_no(cert.poles_inside));
+    wl!(
+        s,
+        "- smallest normalised eigenvalue of the LMIs at the returned P: {}",
+        sci(cert.min_eigenvalue)
+    );
+    wl!(
+        s,
+        "- every pole strictly inside the region: {}",
+        yes_no(cert.poles_inside)
+    );
     wl!(s, "- **certified: {}**", yes_no(cert.certified));
     wl!(s);
 
@@ -961,12 +1236,28 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
     wl!(s);
     match &out.sampled {
         Some(sc) => {
-            wl!(s, "Zero-order-hold closed loop at dt = {} s, equivalent continuous poles ln(z)/dt:", short(sc.dt));
+            wl!(
+                s,
+                "Zero-order-hold closed loop at dt = {} s, equivalent continuous poles ln(z)/dt:",
+                short(sc.dt)
+            );
             wl!(s);
-            wl!(s, "- dominant pole real part: {} rad/s", num(sc.dominant_pole_real, 4));
+            wl!(
+                s,
+                "- dominant pole real part: {} rad/s",
+                num(sc.dominant_pole_real, 4)
+            );
             wl!(s, "- worst damping: {}", num(sc.worst_damping, 4));
             let inside: Vec<&str> = sc.in_regions.iter().map(|b| yes_no(*b)).collect();
-            wl!(s, "- inside the final region: {}", if inside.is_empty() { "–".into() } else { inside.join(", ") });
+            wl!(
+                s,
+                "- inside the final region: {}",
+                if inside.is_empty() {
+                    "–".into()
+                } else {
+                    inside.join(", ")
+                }
+            );
         }
         None => wl!(s, "Not run."),
     }
@@ -986,9 +1277,19 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
     wl!(s, "| interior-point iterations | {} |", st.ip_iterations);
     wl!(s, "| solver time (s) | {} |", num(st.solver_seconds, 2));
     wl!(s, "| CCL wall time (s) | {} |", num(st.seconds, 2));
-    wl!(s, "| SDP size (variables, cones) | {}, {} |", st.sdp_size.0, st.sdp_size.1);
+    wl!(
+        s,
+        "| SDP size (variables, cones) | {}, {} |",
+        st.sdp_size.0,
+        st.sdp_size.1
+    );
     wl!(s);
-    wl!(s, "Stop reason: {}. Target reached: {}.", out.ccl.stop_reason, yes_no(out.ccl.target_reached));
+    wl!(
+        s,
+        "Stop reason: {}. Target reached: {}.",
+        out.ccl.stop_reason,
+        yes_no(out.ccl.target_reached)
+    );
     wl!(s);
 
     // refinement
@@ -1026,9 +1327,28 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
         .analysis
         .controller_poles
         .iter()
-        .map(|z| if z.im == 0.0 { num(z.re, 4) } else { format!("{} {} {}i", num(z.re, 4), if z.im < 0.0 { "−" } else { "+" }, num(z.im.abs(), 4)) })
+        .map(|z| {
+            if z.im == 0.0 {
+                num(z.re, 4)
+            } else {
+                format!(
+                    "{} {} {}i",
+                    num(z.re, 4),
+                    if z.im < 0.0 { "-" } else { "+" },
+                    num(z.im.abs(), 4)
+                )
+            }
+        })
         .collect();
-    wl!(s, "Controller poles eig(F) (rad/s): {}.", if cp.is_empty() { "–".into() } else { cp.join(", ") });
+    wl!(
+        s,
+        "Controller poles eig(F) (rad/s): {}.",
+        if cp.is_empty() {
+            "–".into()
+        } else {
+            cp.join(", ")
+        }
+    );
     wl!(s);
 
     // poles
@@ -1055,13 +1375,20 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
          the right panel zooms on the dominant poles (dashed box in the full view)."
     );
     wl!(s);
-    wl!(s, "![Convergence of the dominant pole and of the damping](convergence.svg)");
+    wl!(
+        s,
+        "![Convergence of the dominant pole and of the damping](convergence.svg)"
+    );
     wl!(s);
     wl!(
         s,
         "Top: real part of the dominant pole and the region's decay bound σ = qc + ρ (dashed) \
          per accepted iteration. Bottom: worst damping cos θ{}.",
-        if out.damping_floor.is_some() { " and the damping floor (dashed)" } else { "" }
+        if out.damping_floor.is_some() {
+            " and the damping floor (dashed)"
+        } else {
+            ""
+        }
     );
     s
 }
@@ -1105,13 +1432,34 @@ mod tests {
         assert!(svg.starts_with("<svg "), "{}", &svg[..40.min(svg.len())]);
         assert!(svg.trim_end().ends_with("</svg>"));
         balanced(svg).unwrap();
-        assert!(!svg.contains("NaN") && !svg.contains("inf"), "non-finite number in the SVG");
+        assert!(
+            !svg.contains("NaN") && !svg.contains("inf"),
+            "non-finite number in the SVG"
+        );
     }
 
     fn figure() -> PoleFigure {
-        let a = vec![[-0.13, 1.37], [-0.13, -1.37], [-7.6, 0.0], [-0.6, 0.4], [-0.6, -0.4]];
-        let b = vec![[-0.5, 1.3], [-0.5, -1.3], [-7.7, 0.0], [-0.8, 0.5], [-0.8, -0.5]];
-        let z = vec![[-1.05, 1.2], [-1.05, -1.2], [-7.7, 0.0], [-1.1, 0.6], [-1.1, -0.6]];
+        let a = vec![
+            [-0.13, 1.37],
+            [-0.13, -1.37],
+            [-7.6, 0.0],
+            [-0.6, 0.4],
+            [-0.6, -0.4],
+        ];
+        let b = vec![
+            [-0.5, 1.3],
+            [-0.5, -1.3],
+            [-7.7, 0.0],
+            [-0.8, 0.5],
+            [-0.8, -0.5],
+        ];
+        let z = vec![
+            [-1.05, 1.2],
+            [-1.05, -1.2],
+            [-7.7, 0.0],
+            [-1.1, 0.6],
+            [-1.1, -0.6],
+        ];
         PoleFigure {
             title: "test <&>".into(),
             final_region: [28.0, -30.0, 28.95],
@@ -1140,7 +1488,7 @@ mod tests {
         let t = nice_ticks(-62.0, 30.0, 6, false);
         assert_eq!(t.step, 20.0);
         assert_eq!(t.values, vec![-60.0, -40.0, -20.0, 0.0, 20.0]);
-        let t = nice_ticks(-1.1, 0.12, 5, false);
+        let t = nice_ticks(-1.1, 0.12, 8, false);
         assert!((t.step - 0.2).abs() < 1e-12);
         assert_eq!(t.values.len(), 6);
         assert_eq!(tick_label(t.values[0], t.step), "-1.0");
@@ -1149,10 +1497,14 @@ mod tests {
         assert_eq!(t.values, vec![0.0, 1.0, 2.0, 3.0]);
         assert!(nice_ticks(1.0, 1.0, 5, false).values.is_empty());
         assert!(nice_ticks(f64::NAN, 1.0, 5, false).values.is_empty());
-        assert_eq!(nice_range([0.3], 5), (0.25, 0.35));
-        assert_eq!(nice_range([f64::NAN], 5), (0.0, 1.0));
-        let (lo, hi) = nice_range([-0.13, -1.05, f64::NAN], 5);
-        assert!(lo <= -1.05 && hi >= -0.13 && hi - lo < 1.6, "{lo} {hi}");
+        let (lo, hi) = padded_range([0.3]);
+        assert!(
+            (lo - 0.25).abs() < 1e-12 && (hi - 0.35).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+        assert_eq!(padded_range([f64::NAN]), (0.0, 1.0));
+        let (lo, hi) = padded_range([-0.13, -1.05, f64::NAN]);
+        assert!(lo < -1.05 && hi > -0.13 && hi - lo < 1.1, "{lo} {hi}");
     }
 
     #[test]
@@ -1171,8 +1523,18 @@ mod tests {
     #[test]
     fn path_data_breaks_at_gaps_and_skips_repeats() {
         let id = |x: f64, y: f64| (x, y);
-        let pts = [(0.0, 0.0), (1.0, 1.0), (1.001, 1.001), (f64::NAN, 0.0), (2.0, 2.0), (3.0, 3.5)];
-        assert_eq!(path_data(&pts, id), "M0.00 0.00L1.00 1.00M2.00 2.00L3.00 3.50");
+        let pts = [
+            (0.0, 0.0),
+            (1.0, 1.0),
+            (1.001, 1.001),
+            (f64::NAN, 0.0),
+            (2.0, 2.0),
+            (3.0, 3.5),
+        ];
+        assert_eq!(
+            path_data(&pts, id),
+            "M0.00 0.00L1.00 1.00M2.00 2.00L3.00 3.50"
+        );
         assert_eq!(path_data(&[], id), "");
         assert_eq!(path_data(&[(f64::INFINITY, 1.0)], id), "");
     }
@@ -1202,7 +1564,11 @@ mod tests {
         check_svg(&svg);
         assert_eq!(svg, render_poles_svg(&fig));
         // two final circles and the dashed initial one, in both panels, plus the clip discs
-        assert_eq!(svg.matches(r#"stroke="#000000" stroke-width="1.3""#).count(), 2 * 2 + 1);
+        assert_eq!(
+            svg.matches(r##"stroke="#000000" stroke-width="1.3""##)
+                .count(),
+            2 * 2 + 1
+        );
         assert_eq!(svg.matches("stroke-dasharray=\"6 4\"").count(), 2 + 1);
         assert!(svg.matches("<circle").count() >= 6);
         assert!(svg.contains("test &lt;&amp;&gt;"));

@@ -95,15 +95,18 @@ pub fn synthesize(
             .refine_min_damping
             .or(refine_cfg.as_ref().map(|r| r.min_damping))
             .unwrap_or(0.5);
-        let iters = refine_cfg.as_ref().map_or(400, |r| r.max_iterations);
+        let mut rspec = spec.clone();
+        if let Some(r) = &refine_cfg {
+            rspec.shaping.max_iterations = r.max_iterations;
+        }
         let rr = crate::refine::refine(
             &space,
             &blocks,
             &controller,
-            region.r(),
+            region,
             zeta,
-            iters,
-            history.len(),
+            rspec.shaping.max_iterations,
+            progress,
             t0,
         )?;
         if let Some(best) = &rr.accepted {
@@ -111,7 +114,11 @@ pub fn synthesize(
             region = best.1;
             damping_floor = Some(zeta);
         }
-        history.extend(rr.history.iter().cloned());
+        let offset = history.last().map_or(0, |it| it.iteration);
+        history.extend(rr.history.iter().cloned().map(|mut it| {
+            it.iteration += offset;
+            it
+        }));
         Some(rr)
     } else {
         None

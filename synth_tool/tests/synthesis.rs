@@ -101,9 +101,10 @@ impl SdpBackend for FailOnce {
         region: &Region,
         lin: &Lyapunov,
         margin: f64,
+        use_r: bool,
     ) -> SdpOutcome {
         self.calls += 1;
-        let mut out = self.inner.ccl_step(blocks, region, lin, margin);
+        let mut out = self.inner.ccl_step(blocks, region, lin, margin, use_r);
         if self.calls == self.fail_at {
             out.status = SolverStatus::NumericalError;
             out.lyap = None;
@@ -255,9 +256,7 @@ fn paper_shaping_reaches_the_papers_point() {
     // tighten rho only from 29.95 with r = 28, qc = -30, until the dominant pole is at least
     // as good as the paper's -0.61 with rho <= 29.54 (the paper: 82 iterations to 29.54).
     let d = tempdir("paper-shaping");
-    let text = std::fs::read_to_string(root().join("config/paper_case.yaml")).unwrap();
-    let cfg = d.join("c.yaml");
-    std::fs::write(&cfg, text).unwrap();
+    let cfg = root().join("config/paper_shaping_rho.yaml");
     let g = d.join("g.yaml");
     let j = d.join("run.json");
     let out = synth_tool(&[
@@ -293,4 +292,38 @@ fn paper_shaping_reaches_the_papers_point() {
     ]);
     assert!((v["dominant_pole_real"].as_f64().unwrap() - dom).abs() < 1e-9);
     assert_eq!(v["fingerprint_matches"], true);
+}
+
+#[test]
+fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
+    // config/paper_case.yaml: damping-aware discs, CCL alone (no refinement)
+    let d = tempdir("default-shaping");
+    let g = d.join("g.yaml");
+    let j = d.join("run.json");
+    let out = synth_tool(&[
+        "synth",
+        "--config",
+        "config/paper_case.yaml",
+        "--out",
+        g.to_str().unwrap(),
+        "--json",
+        j.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let dom = run["dominant_pole_real"].as_f64().unwrap();
+    let damp = run["worst_damping"].as_f64().unwrap();
+    assert!(dom <= -0.61, "dominant {dom}");
+    assert!(damp >= 0.37, "damping {damp}");
+    // the certified region itself guarantees them: sigma <= -0.61 and disc damping >= 0.37
+    assert!(run["sigma"].as_f64().unwrap() <= -0.61);
+    assert!(run["damping_floor"].as_f64().unwrap() >= 0.37);
+    assert_eq!(run["certificate"]["certified"], true);
+    assert_eq!(run["target_reached"], true);
 }
