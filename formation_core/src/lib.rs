@@ -24,13 +24,17 @@
 
 #![deny(missing_docs)]
 
+pub mod agent;
 pub mod closed_loop;
 pub mod config;
 pub mod error;
 pub mod graph;
 pub mod linalg;
 pub mod lti;
+pub mod pilot;
+pub mod plant;
 pub mod poles;
+pub mod sim;
 pub mod vstruct;
 
 pub use closed_loop::FormationModel;

@@ -16,6 +16,9 @@ pub struct Certificate {
     pub region: [f64; 3],
     /// Solver status of the certificate SDP.
     pub sdp_status: String,
+    /// Where the verified P's come from: `sdp`, or `stein` (the Stein equations' solutions,
+    /// used when the SDP solver does not converge), or `none`.
+    pub method: String,
     /// Smallest normalised eigenvalue of `P` and of `s^2 P - X^T P X` over all blocks and discs
     /// (positive: the inequalities hold), computed from the returned P's.
     pub min_eigenvalue: f64,
@@ -41,10 +44,32 @@ pub fn certify(mats: &[DMatrix<f64>], region: &Region, poles: &[C64]) -> Certifi
             break;
         }
     }
+    let mut method = if min_eig > 0.0 { "sdp" } else { "none" };
+    if min_eig <= 0.0 {
+        // the SDP did not give verified P's (ill-conditioned blocks): the Stein equations'
+        // solutions are certificates too, and go through the same eigenvalue check
+        let ps: Option<Vec<[DMatrix<f64>; 2]>> = mats
+            .iter()
+            .map(|a| {
+                Some([
+                    lmi::stein_solution(a, 0.0, region.r())?,
+                    lmi::stein_solution(a, region.qc(), region.rho())?,
+                ])
+            })
+            .collect();
+        if let Some(ps) = ps {
+            let e = lmi::check_certificate(mats, region, &ps);
+            if e > 0.0 {
+                min_eig = e;
+                method = "stein";
+            }
+        }
+    }
     let poles_inside = poles.iter().all(|z| region.contains(*z));
     Certificate {
         region: [region.r(), region.qc(), region.rho()],
         sdp_status: format!("{status:?}"),
+        method: method.into(),
         min_eigenvalue: min_eig,
         poles_inside,
         certified: min_eig > 0.0 && poles_inside,

@@ -517,9 +517,6 @@ pub fn certificate_sdp(
         let m = a.nrows();
         for (l, &(c, s)) in discs.iter().enumerate() {
             let pb = bases[bi][l];
-            let x = a - DMatrix::identity(m, m) * c;
-            // scale the disc to radius 1 for conditioning: (X/s)^T P (X/s) <= P - margin I
-            let xs = &x / s;
             for i in 0..m {
                 cost[scol(pb, i, i)] = 1.0;
             }
@@ -531,26 +528,20 @@ pub fn certificate_sdp(
                 }
                 bld.cst(o, j, j, -1.0);
             }
-            // P - Xs^T P Xs - margin I >= 0: coefficient of p_uv (u <= v) at (i, j):
-            // E_uv[i][j] - (Xs^T E_uv Xs)[i][j], with E_uv = e_u e_v^T + e_v e_u^T (u != v)
+            // S(P) - margin I >= 0 with the normalised Stein operator S (linear in P): the
+            // coefficient of p_uv is S(E_uv), E_uv = e_u e_v^T + e_v e_u^T (u != v)
             let o = bld.open(m);
             for v in 0..m {
                 for u in 0..=v {
                     let col = scol(pb, u, v);
+                    let mut e = DMatrix::zeros(m, m);
+                    e[(u, v)] = 1.0;
+                    e[(v, u)] = 1.0;
+                    let se = stein_operator(a, c, s, &e);
                     for j in 0..m {
                         for i in 0..=j {
-                            let mut e = 0.0;
-                            if (i == u && j == v) || (i == v && j == u) {
-                                e += 1.0;
-                            }
-                            let quad = if u == v {
-                                xs[(u, i)] * xs[(u, j)]
-                            } else {
-                                xs[(u, i)] * xs[(v, j)] + xs[(v, i)] * xs[(u, j)]
-                            };
-                            let coef = e - quad;
-                            if coef.abs() > 1e-300 {
-                                bld.var(o, i, j, col, coef);
+                            if se[(i, j)] != 0.0 {
+                                bld.var(o, i, j, col, se[(i, j)]);
                             }
                         }
                     }
@@ -580,6 +571,37 @@ pub fn certificate_sdp(
     (status, Some(ps))
 }
 
+/// The Stein operator of the disc `D(c, s)`, `s^2 P - (A - cI)^T P (A - cI)`, expanded as
+/// `(s - c)(s + c) P + c (A^T P + P A) - A^T P A` (no cancellation between `s^2` and `c^2`
+/// for flat discs with `|c|` large) and divided by `|(s - c)(s + c)| + 2 |c| |A| + |A|^2`.
+pub fn stein_operator(a: &DMatrix<f64>, c: f64, s: f64, p: &DMatrix<f64>) -> DMatrix<f64> {
+    let an = a.norm();
+    let w = ((s - c) * (s + c)).abs() + 2.0 * c.abs() * an + an * an;
+    let at = a.transpose();
+    (p * ((s - c) * (s + c)) + (&at * p + p * a) * c - &at * p * a) / w
+}
+
+/// Solves `S(P) = I` for the normalised Stein operator of the disc `D(c, s)` (see
+/// [`stein_operator`]): a positive definite solution exists exactly when every eigenvalue of
+/// `a` lies strictly inside the disc, and it is then that disc's certificate.
+pub fn stein_solution(a: &DMatrix<f64>, c: f64, s: f64) -> Option<DMatrix<f64>> {
+    let m = a.nrows();
+    let an = a.norm();
+    let w = ((s - c) * (s + c)).abs() + 2.0 * c.abs() * an + an * an;
+    let i = DMatrix::<f64>::identity(m, m);
+    let at = a.transpose();
+    // vec(A^T P) = (I (x) A^T) vec P, vec(P A) = (A^T (x) I) vec P, vec(A^T P A) = (A^T (x) A^T) vec P
+    let op = (DMatrix::<f64>::identity(m * m, m * m) * ((s - c) * (s + c))
+        + (i.kronecker(&at) + at.kronecker(&i)) * c
+        - at.kronecker(&at))
+        / w;
+    let rhs = nalgebra::DVector::from_column_slice(i.as_slice());
+    let sol = op.lu().solve(&rhs)?;
+    let p = DMatrix::from_column_slice(m, m, sol.as_slice());
+    let p = (&p + p.transpose()) * 0.5;
+    p.iter().all(|x| x.is_finite()).then_some(p)
+}
+
 /// Independent check of a certificate with eigenvalues: `P > 0` and
 /// `s^2 P - (A - cI)^T P (A - cI) > 0` for both discs of every block. Returns the smallest
 /// eigenvalue found over all those matrices, normalised by the largest eigenvalue of P.
@@ -590,11 +612,11 @@ pub fn check_certificate(mats: &[DMatrix<f64>], region: &Region, ps: &[[DMatrix<
         let m = a.nrows();
         for (l, &(c, s)) in discs.iter().enumerate() {
             let p = &pb[l];
-            let x = a - DMatrix::identity(m, m) * c;
+            let _ = m;
             let pmax = formation_core::linalg::max_sym_eigenvalue(p).max(1e-300);
             let lmin_p = formation_core::linalg::min_sym_eigenvalue(p) / pmax;
-            let stein = p * (s * s) - x.transpose() * p * &x;
-            let lmin_s = formation_core::linalg::min_sym_eigenvalue(&stein) / (pmax * s * s);
+            let stein = stein_operator(a, c, s, p);
+            let lmin_s = formation_core::linalg::min_sym_eigenvalue(&stein) / pmax;
             worst = worst.min(lmin_p).min(lmin_s);
         }
     }

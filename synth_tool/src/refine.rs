@@ -1,18 +1,24 @@
-//! Refinement beyond the paper: best certified decay under a damping floor and the bandwidth
-//! bound r.
+//! Refinement beyond the paper: push the dominant pole left under a damping floor and the
+//! bandwidth bound r.
 //!
-//! For a damping floor `zeta` the disc family `D(-a, s a)`, `s = sqrt(1 - zeta^2)`, lies in the
-//! sector of damping `zeta`, and its decay bound is `sigma = -(1 - s) a`. A pole `z = x + iy`
-//! lies in `D(-a, s a)` iff `zeta^2 a^2 + 2 x a + |z|^2 <= 0`, i.e. `a` in
-//! `[a_lo(z), a_hi(z)]` (real roots exist iff the pole's damping is >= zeta). All poles fit one
-//! disc iff `max a_lo <= min a_hi`, and the best certified decay uses `a = min a_hi`.
+//! A nonsmooth optimisation over (F, G, K, H) on the poles alone, in the spirit of HIFOO: for a
+//! decay target `d` it minimises the largest normalised violation of `Re z <= -d`,
+//! `damping(z) >= zeta`, `|z| <= 0.98 r` over every formation pole `z`, and of
+//! `max Re eig(F~) <= -0.05` (eig(F) apart from the integrator, ARCHITECTURE.md). The
+//! minimiser is BFGS on a smooth maximum (log-sum-exp, temperature lowered in rounds) with
+//! central-difference gradients; each evaluation is N-1 eigenvalue problems of size 2n+q, cheap
+//! at any N. A continuation grows `d` by 15 % after a success and bisects after a failure.
+//! Several starts are tried (the CCL result and, for the SISO order-3 integral structure,
+//! pole-placement controllers of a few single-agent pole patterns).
 //!
-//! The refinement is a nonsmooth optimisation over (F, G, K, H) on the poles alone, in the
-//! spirit of HIFOO: for a disc parameter `a` it minimises the largest normalised violation of
-//! `|z + a| <= s a`, `|z| <= r` and the stability of eig(F) apart from the integrator
-//! (Nelder-Mead with restarts: each evaluation is N-1 eigenvalue problems of size 2n+q, cheap at
-//! any N), and a continuation grows `a` while that succeeds (bisection on failure). Whatever it
-//! finds is then certified by the convex SDP in the P's alone (`certify`).
+//! The result is certified like any other gains: the region `D(0, r) ∩ D(qc, rho)` with the
+//! disc through the dominant pole, `qc` far enough left that `sigma = qc + rho` is within 1 % of
+//! the dominant real part, proved by the LMIs in the Lyapunov matrices alone (`certify`). The
+//! damping floor is a property of the computed poles, reported beside the region.
+//!
+//! For discs inside the damping sector, `D(-a, s a)` with `s = sqrt(1 - zeta^2)`: a pole
+//! `z = x + iy` lies in it iff `zeta^2 a^2 + 2 x a + |z|^2 <= 0`, i.e. `a` in `[a_lo, a_hi]`;
+//! `best_disc` gives the decay such discs certify for a set of poles.
 
 use std::time::Instant;
 
@@ -88,107 +94,117 @@ pub fn best_disc(poles: &[C64], zeta: f64) -> Option<f64> {
     (lo <= hi && hi.is_finite()).then_some(hi)
 }
 
-fn nelder_mead(
-    f: &mut dyn FnMut(&[f64]) -> f64,
-    x0: &[f64],
-    scale: &[f64],
-    max_evals: usize,
-) -> (Vec<f64>, f64) {
-    let n = x0.len();
-    let mut simplex: Vec<Vec<f64>> = vec![x0.to_vec()];
-    for i in 0..n {
-        let mut x = x0.to_vec();
-        x[i] += scale[i];
-        simplex.push(x);
-    }
-    let mut vals: Vec<f64> = simplex.iter().map(|x| f(x)).collect();
-    let mut evals = n + 1;
-    while evals < max_evals {
-        let mut idx: Vec<usize> = (0..=n).collect();
-        idx.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
-        simplex = idx.iter().map(|&i| simplex[i].clone()).collect();
-        vals = idx.iter().map(|&i| vals[i]).collect();
-        if (vals[n] - vals[0]).abs() < 1e-10 * (1.0 + vals[0].abs()) {
-            break;
-        }
-        let centroid: Vec<f64> = (0..n)
-            .map(|j| simplex[..n].iter().map(|x| x[j]).sum::<f64>() / n as f64)
-            .collect();
-        let lerp = |t: f64| -> Vec<f64> {
-            (0..n)
-                .map(|j| centroid[j] + t * (simplex[n][j] - centroid[j]))
-                .collect()
-        };
-        let xr = lerp(-1.0);
-        let fr = f(&xr);
-        evals += 1;
-        if fr < vals[0] {
-            let xe = lerp(-2.0);
-            let fe = f(&xe);
-            evals += 1;
-            if fe < fr {
-                simplex[n] = xe;
-                vals[n] = fe;
-            } else {
-                simplex[n] = xr;
-                vals[n] = fr;
-            }
-        } else if fr < vals[n - 1] {
-            simplex[n] = xr;
-            vals[n] = fr;
-        } else {
-            let xc = if fr < vals[n] { lerp(-0.5) } else { lerp(0.5) };
-            let fc = f(&xc);
-            evals += 1;
-            if fc < vals[n].min(fr) {
-                simplex[n] = xc;
-                vals[n] = fc;
-            } else {
-                let best = simplex[0].clone();
-                for i in 1..=n {
-                    for (x, b) in simplex[i].iter_mut().zip(best.iter()) {
-                        *x = b + 0.5 * (*x - b);
-                    }
-                    vals[i] = f(&simplex[i]);
-                }
-                evals += n;
-            }
-        }
-    }
-    let best = (0..=n)
-        .min_by(|&a, &b| vals[a].total_cmp(&vals[b]))
-        .expect("nonempty simplex");
-    (simplex[best].clone(), vals[best])
-}
-
-/// The minimax objective for disc parameter `a`: the largest normalised violation of
-/// `|z + a| <= s a` (disc of floor zeta), `|z| <= 0.98 r` and `max Re eig(F~) <= -0.05`
-/// (eig(F) apart from the integrator). Negative means every constraint holds with margin.
-fn violation(
+/// Per-constraint normalised violations for decay target `d`: `Re z <= -d`,
+/// `damping(z) >= zeta + 1e-3`, `|z| <= 0.98 r` for every pole, and `max Re eig(F~) <= -0.05`.
+/// All negative means every constraint holds with margin.
+fn violations(
     space: &ParamSpace,
     blocks: &[AffineBlock],
     theta: &[f64],
-    a: f64,
-    s: f64,
+    d: f64,
+    zeta: f64,
     r: f64,
-) -> f64 {
-    let Ok(poles) = ccl::block_poles(blocks, theta) else {
-        return f64::INFINITY;
-    };
-    let mut v = f64::NEG_INFINITY;
+) -> Option<Vec<f64>> {
+    let poles = ccl::block_poles(blocks, theta).ok()?;
+    let mut v = Vec::with_capacity(3 * poles.len() + 1);
     for z in &poles {
-        v = v.max(((z + C64::new(a, 0.0)).norm() - s * a) / (s * a));
-        v = v.max((z.norm() - 0.98 * r) / r);
+        let m = z.norm();
+        v.push((z.re + d) / d);
+        v.push(zeta + 1e-3 - if m > 0.0 { -z.re / m } else { 0.0 });
+        v.push((m - 0.98 * r) / r);
     }
     let c = space.controller(theta);
-    let fab = formation_core::poles::non_integrator_abscissa(&c).unwrap_or(f64::INFINITY);
-    v.max((fab + 0.05) / 10.0)
+    let fab = formation_core::poles::non_integrator_abscissa(&c).ok()?;
+    v.push((fab + 0.05) / 10.0);
+    v.iter().all(|x| x.is_finite()).then_some(v)
+}
+
+fn max_violation(v: &Option<Vec<f64>>) -> f64 {
+    v.as_ref().map_or(f64::INFINITY, |v| {
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    })
+}
+
+/// Smooth maximum `tau log sum exp(v / tau)` (>= max v, within tau ln(len)).
+fn soft_max(v: &[f64], tau: f64) -> f64 {
+    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    m + tau * v.iter().map(|x| ((x - m) / tau).exp()).sum::<f64>().ln()
+}
+
+/// BFGS with central finite-difference gradients and a backtracking line search on a smooth
+/// function; stops after `max_iter` iterations or when `done(x)` holds.
+fn bfgs(
+    f: &mut dyn FnMut(&[f64]) -> f64,
+    x0: &[f64],
+    max_iter: usize,
+    done: &mut dyn FnMut(&[f64]) -> bool,
+) -> Vec<f64> {
+    let n = x0.len();
+    let grad = |f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]| -> Vec<f64> {
+        let mut g = vec![0.0; n];
+        let mut xp = x.to_vec();
+        for i in 0..n {
+            let h = 1e-6 * x[i].abs().max(1.0);
+            xp[i] = x[i] + h;
+            let fp = f(&xp);
+            xp[i] = x[i] - h;
+            let fm = f(&xp);
+            xp[i] = x[i];
+            g[i] = (fp - fm) / (2.0 * h);
+        }
+        g
+    };
+    let mut x = x0.to_vec();
+    let mut fx = f(&x);
+    let mut g = grad(f, &x);
+    let mut hinv = nalgebra::DMatrix::<f64>::identity(n, n);
+    for _ in 0..max_iter {
+        if done(&x) || !fx.is_finite() || g.iter().any(|v| !v.is_finite()) {
+            break;
+        }
+        let gv = nalgebra::DVector::from_column_slice(&g);
+        let mut d = -(&hinv * &gv);
+        if d.dot(&gv) >= 0.0 {
+            hinv = nalgebra::DMatrix::identity(n, n);
+            d = -gv.clone();
+        }
+        let slope = d.dot(&gv);
+        let mut t = 1.0;
+        let mut accepted = None;
+        for _ in 0..30 {
+            let xt: Vec<f64> = x.iter().zip(d.iter()).map(|(a, b)| a + t * b).collect();
+            let ft = f(&xt);
+            if ft.is_finite() && ft <= fx + 1e-4 * t * slope {
+                accepted = Some((xt, ft));
+                break;
+            }
+            t *= 0.5;
+        }
+        let Some((xn, fnew)) = accepted else { break };
+        let gn = grad(f, &xn);
+        let sv = nalgebra::DVector::from_iterator(n, xn.iter().zip(x.iter()).map(|(a, b)| a - b));
+        let yv = nalgebra::DVector::from_iterator(n, gn.iter().zip(g.iter()).map(|(a, b)| a - b));
+        let sy = sv.dot(&yv);
+        if sy > 1e-12 {
+            let rho = 1.0 / sy;
+            let i = nalgebra::DMatrix::<f64>::identity(n, n);
+            let left = &i - &sv * yv.transpose() * rho;
+            let right = &i - &yv * sv.transpose() * rho;
+            hinv = &left * &hinv * &right + &sv * sv.transpose() * rho;
+        }
+        let improvement = fx - fnew;
+        x = xn;
+        fx = fnew;
+        g = gn;
+        if improvement.abs() < 1e-12 * (1.0 + fx.abs()) {
+            break;
+        }
+    }
+    x
 }
 
 /// Runs the refinement from `start` (whose poles lie in `region`) with damping floor `zeta`,
-/// keeping `region.r()`: continuation on the disc parameter `a` (decay `-(1-s) a`), each
-/// stage a Nelder-Mead minimisation (with restarts) of the minimax violation, growing `a` by
-/// 15 % after a success and bisecting after a failure.
+/// keeping `region.r()`.
 pub fn refine(
     space: &ParamSpace,
     blocks: &[AffineBlock],
@@ -200,89 +216,89 @@ pub fn refine(
     t0: Instant,
 ) -> Result<RefineResult> {
     let t1 = Instant::now();
-    let s = (1.0 - zeta * zeta).sqrt();
     let r = region.r();
     let theta0 = space.theta(start);
     let poles0 = ccl::block_poles(blocks, &theta0)?;
-    let sigma_before = best_disc(&poles0, zeta).map_or(f64::INFINITY, |a| -(1.0 - s) * a);
-    let maxmod = poles0.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let dom0 = poles0
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let sigma_before = region.sigma();
     let mut evals = 0usize;
-    let minimise = |theta: &[f64], a: f64, evals: &mut usize| -> (Vec<f64>, f64) {
-        let mut best = theta.to_vec();
-        let mut best_v = violation(space, blocks, &best, a, s, r);
-        let mut scale_factor = 0.2;
-        for _ in 0..4 {
-            let scale: Vec<f64> = best
-                .iter()
-                .map(|x| scale_factor * x.abs().max(0.05))
-                .collect();
+    // minimise the smooth maximum of the violations at decay target d from theta
+    let search = |th0: &[f64], d: f64, evals: &mut usize| -> (Vec<f64>, f64) {
+        let exact = |x: &[f64]| max_violation(&violations(space, blocks, x, d, zeta, r));
+        let mut x = th0.to_vec();
+        let mut best = (x.clone(), exact(&x));
+        for tau in [0.05, 0.02, 0.008, 0.003] {
             let mut count = 0usize;
-            let (x, v) = nelder_mead(
-                &mut |th| {
-                    count += 1;
-                    violation(space, blocks, th, a, s, r)
-                },
-                &best,
-                &scale,
-                3000,
-            );
+            let mut f = |xx: &[f64]| {
+                count += 1;
+                violations(space, blocks, xx, d, zeta, r)
+                    .map_or(f64::INFINITY, |v| soft_max(&v, tau))
+            };
+            let mut done = |xx: &[f64]| exact(xx) < -0.005;
+            x = bfgs(&mut f, &x, 200, &mut done);
             *evals += count;
-            if v < best_v - 1e-9 {
-                best = x;
-                best_v = v;
-            } else {
-                scale_factor *= 0.5;
+            let mv = exact(&x);
+            if mv < best.1 {
+                best = (x.clone(), mv);
             }
-            if best_v < -0.02 {
+            if best.1 < -0.005 {
                 break;
             }
         }
-        (best, best_v)
+        best
     };
-    // start: the current best disc; when the poles fit no disc of this floor yet, first find
-    // one (phase 1: the disc parameter joins the search, as ln a)
+    // starts
+    let mut starts = vec![theta0.clone()];
+    if space.n == 1 && space.q == 3 && space.integral {
+        for pattern in [
+            [1.0, 1.0, 1.0, 1.0, 1.0],
+            [1.0, 1.5, 2.0, 2.5, 3.0],
+            [1.0, 2.0, 4.0, 8.0, 16.0],
+        ] {
+            let poles: Vec<C64> = pattern
+                .iter()
+                .enumerate()
+                .map(|(k, p)| C64::new(-2.0 * p * (1.0 + 0.01 * k as f64), 0.0))
+                .collect();
+            if let Ok(c) = formation_core::lti::controller_from_poles(&poles, true, "refine") {
+                starts.push(space.theta(&c));
+            }
+        }
+    }
+    // the first decay target: what the CCL result already has
+    let mut d = (-dom0).max(1e-3);
     let mut theta = theta0.clone();
-    let mut a = match best_disc(&poles0, zeta) {
-        Some(a) => a,
-        None => {
-            let mut x0 = theta0.clone();
-            x0.push((maxmod / (1.0 + s)).max(1e-3).ln());
-            let n = theta0.len();
-            let mut scale: Vec<f64> = theta0.iter().map(|x| 0.2 * x.abs().max(0.05)).collect();
-            scale.push(0.3);
-            let mut best = x0;
-            for _ in 0..6 {
-                let (x, v) = nelder_mead(
-                    &mut |xa| {
-                        evals += 1;
-                        violation(space, blocks, &xa[..n], xa[n].exp(), s, r)
-                    },
-                    &best,
-                    &scale,
-                    4000,
-                );
-                best = x;
-                if v < -0.01 {
-                    break;
+    let mut accepted_d: Option<f64> = None;
+    let mut fail_hi: Option<f64> = None;
+    let mut history = Vec::new();
+    for k in 0..max_iterations.max(1) {
+        let (th, v) = if accepted_d.is_none() {
+            // until the floor holds, try every start at this target and keep the best
+            let mut best: Option<(Vec<f64>, f64)> = None;
+            for st in &starts {
+                let cand = search(st, d, &mut evals);
+                if best.as_ref().is_none_or(|b| cand.1 < b.1) {
+                    best = Some(cand);
                 }
             }
-            theta = best[..n].to_vec();
-            best[n].exp()
-        }
-    };
-    let mut accepted_a: Option<f64> = None;
-    let mut history = Vec::new();
-    let mut fail_hi: Option<f64> = None;
-    for k in 0..max_iterations.max(1) {
-        let (th, v) = minimise(&theta, a, &mut evals);
+            best.expect("at least one start")
+        } else {
+            search(&theta, d, &mut evals)
+        };
         let ok = v < -1e-4;
-        let poles = ccl::block_poles(blocks, if ok { &th } else { &theta })?;
-        let c = space.controller(if ok { &th } else { &theta });
+        if ok {
+            theta = th;
+        }
+        let poles = ccl::block_poles(blocks, &theta)?;
+        let c = space.controller(&theta);
         let pa = formation_core::PoleAnalysis::new(poles.clone(), &c)?;
         let it = Iteration {
             iteration: k + 1,
             stage: "refine".into(),
-            region: [r, -a, s * a],
+            region: [r, f64::NAN, f64::NAN],
             accepted: ok,
             ccl_steps: 0,
             dominant_pole_real: pa.dominant_pole_real,
@@ -290,47 +306,57 @@ pub fn refine(
             max_modulus: pa.max_modulus,
             poles: poles.iter().map(|z| [z.re, z.im]).collect(),
             elapsed: t0.elapsed().as_secs_f64(),
-            solver_notes: vec![format!("violation {v:.3e}")],
+            solver_notes: vec![format!("decay target {d:.4}, violation {v:.3e}")],
         };
         progress(&it);
         history.push(it);
         if ok {
-            theta = th;
-            accepted_a = Some(a);
-            a = match fail_hi {
-                Some(hi) => 0.5 * (a + hi),
-                None => a * 1.15,
+            accepted_d = Some(d);
+            d = match fail_hi {
+                Some(hi) => 0.5 * (d + hi),
+                None => d * 1.15,
             };
         } else {
-            fail_hi = Some(a);
-            match accepted_a {
-                Some(lo) => a = 0.5 * (lo + a),
-                None => a *= 0.9,
+            fail_hi = Some(d);
+            match accepted_d {
+                Some(lo) => d = 0.5 * (lo + d),
+                None => d *= 0.8,
             }
         }
-        if let (Some(lo), Some(hi)) = (accepted_a, fail_hi) {
+        if let (Some(lo), Some(hi)) = (accepted_d, fail_hi) {
             if (hi - lo) / lo < 2e-3 {
                 break;
             }
         }
+        if accepted_d.is_none() && d < 1e-3 {
+            break;
+        }
     }
-    let accepted = accepted_a.and_then(|a| {
-        let sigma = -(1.0 - s) * a;
-        (sigma < sigma_before)
-            .then(|| {
-                Region::new(r, -a, s * a, "refine", "region")
-                    .ok()
-                    .map(|reg| (space.controller(&theta), reg))
-            })
-            .flatten()
+    let accepted = accepted_d.and_then(|_| {
+        let c = space.controller(&theta);
+        let poles = ccl::block_poles(blocks, &theta).ok()?;
+        // The disc D(qc, rho) through the dominant pole: sigma(qc) = qc + max |z - qc| tends to
+        // the dominant real part as |qc| grows (the disc flattens into a half-plane); pick the
+        // smallest |qc| (best conditioned LMI) whose sigma is within 1 % of it, capped at 100 r;
+        // rho backs off by 1e-3 |dominant| so that a certificate with margin exists.
+        let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+        let ymax2 = poles.iter().map(|z| z.im * z.im).fold(0.0, f64::max);
+        let qc = -(ymax2 / (0.02 * dom.abs().max(1e-6))).clamp(1.07 * r, 100.0 * r);
+        let rho = poles
+            .iter()
+            .map(|z| (z - C64::new(qc, 0.0)).norm())
+            .fold(0.0, f64::max)
+            + 1e-3 * dom.abs();
+        let reg = Region::new(r, qc, rho, "refine", "region").ok()?;
+        (reg.sigma() < sigma_before).then_some((c, reg))
     });
     let sigma_after = accepted
         .as_ref()
         .map_or(sigma_before, |(_, reg)| reg.sigma());
-    let stop_reason = match (accepted_a, fail_hi) {
-        (Some(lo), Some(hi)) => format!("disc parameter bracketed in [{lo:.4}, {hi:.4}]"),
+    let stop_reason = match (accepted_d, fail_hi) {
+        (Some(lo), Some(hi)) => format!("decay target bracketed in [{lo:.4}, {hi:.4}]"),
         (Some(_), None) => "iteration limit reached while still improving".into(),
-        _ => "no disc of the requested damping floor was reached".into(),
+        _ => format!("no controller with damping >= {zeta} was found"),
     };
     Ok(RefineResult {
         accepted,

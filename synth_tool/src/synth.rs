@@ -112,7 +112,8 @@ pub fn synthesize(
         if let Some(best) = &rr.accepted {
             controller = best.0.clone();
             region = best.1;
-            damping_floor = Some(zeta);
+            // the refined region is not a disc of the floor: the floor is a pole property
+            damping_floor = None;
         }
         let offset = history.last().map_or(0, |it| it.iteration);
         history.extend(rr.history.iter().cloned().map(|mut it| {

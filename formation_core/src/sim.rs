@@ -1,0 +1,196 @@
+//! In-process lockstep simulation of the whole closed loop: plant (1) with sensors, pilot
+//! (3)-(6) and N agents (12), (20)-(22), in the order the DDS lockstep uses (ARCHITECTURE.md,
+//! "Lockstep"). At each `t_k = k dt`:
+//!
+//! 1. the plant produces every agent's measurements `delta_ij(t_k)` and the steering point
+//!    `(p^s, v^s)(t_k)`;
+//! 2. the pilot produces its command for `[t_k, t_k+1)` and the virtual structure state at `t_k`;
+//! 3. each agent computes `u_i(t_k)`;
+//! 4. the plant advances with every `u_i` (and `f_i`) held on `[t_k, t_k+1)`.
+//!
+//! The run has `K = round(duration / dt)` plant steps and `K + 1` records, `t_0 = 0 ... t_K`;
+//! the last record's `u` is the command the loop computed at `t_K` (not applied). The formation
+//! error of edge (i, j) (agent i measures j) is `e_ij(t) = (p_i - p_j) - delta*_ij(t)` with the
+//! true positions and `delta*_ij = R(q^F(t)) (delta-bar_i - delta-bar_j)` (m). Nothing here
+//! reads a clock or draws unseeded randomness: identical inputs give bit-identical results.
+
+use std::fmt::Write;
+
+use nalgebra::Vector3;
+
+use crate::agent::{reference_offset, Agent};
+use crate::config::{Formation, Scenario};
+use crate::error::{CoreError, Result};
+use crate::lti::Controller;
+use crate::pilot::{Pilot, SteeringCommand};
+use crate::plant::Plant;
+
+/// The state of the loop at one sample `t_k`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    /// `t_k`, s.
+    pub t: f64,
+    /// Positions p_i(t_k), m.
+    pub p: Vec<Vector3<f64>>,
+    /// Velocities v_i(t_k), m/s.
+    pub v: Vec<Vector3<f64>>,
+    /// Commands u_i applied on `[t_k, t_k + dt)`, m/s^2 (disturbances not included).
+    pub u: Vec<Vector3<f64>>,
+    /// Steering point p^s(t_k), m.
+    pub steering_point: Vector3<f64>,
+    /// Steering point velocity v^s(t_k), m/s.
+    pub steering_velocity: Vector3<f64>,
+    /// The pilot's broadcast for t_k.
+    pub steering: SteeringCommand,
+    /// Formation errors e_ij(t_k) per edge, in the order of [`SimResult::edges`], m.
+    pub formation_errors: Vec<Vector3<f64>>,
+}
+
+/// Figures of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSummary {
+    /// Plant steps K.
+    pub steps: usize,
+    /// `t_K`, s.
+    pub final_time: f64,
+    /// p^s(0), m.
+    pub initial_steering_point: Vector3<f64>,
+    /// p^s(t_K), m.
+    pub final_steering_point: Vector3<f64>,
+    /// `max_ij |e_ij(t_K)|` (Euclidean norm over the dof axes), m.
+    pub max_final_formation_error: f64,
+    /// `max_k max_ij |e_ij(t_k)|`, m.
+    pub peak_formation_error: f64,
+}
+
+/// A whole run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimResult {
+    /// Number of axes.
+    pub dof: usize,
+    /// Sample time, s.
+    pub dt: f64,
+    /// Graph edges `(i, j)`, agent i measures j (0-based), the order of `formation_errors`.
+    pub edges: Vec<(usize, usize)>,
+    /// Records at `t_0 ... t_K`.
+    pub records: Vec<StepRecord>,
+    /// Figures.
+    pub summary: SimSummary,
+}
+
+/// Runs `scenario` of `formation` with the shared `controller` (SISO per axis or `n = dof`) at
+/// sample time `dt` (s), lockstep, in process (module documentation). Errors come from building
+/// the parts or from an agent or the plant refusing a value (a non-finite number).
+pub fn simulate(
+    formation: &Formation,
+    controller: &Controller,
+    scenario: &Scenario,
+    dt: f64,
+) -> Result<SimResult> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(CoreError::numerical(
+            "simulation",
+            format!("sample time must be finite and > 0, got {dt}"),
+        ));
+    }
+    let n = formation.agents();
+    let dof = formation.dof;
+    let mut plant = Plant::new(formation, scenario, dt)?;
+    let mut pilot = Pilot::new(&scenario.pilot, dof, dt)?;
+    let mut agents = (0..n)
+        .map(|i| Agent::from_formation(formation, i, controller, dt))
+        .collect::<Result<Vec<_>>>()?;
+    let edges = formation.graph.edges();
+    let steps = ((scenario.duration / dt).round() as usize).max(1);
+    let mut records = Vec::with_capacity(steps + 1);
+    for k in 0..=steps {
+        // 1. sensors and steering point at t_k
+        let t = plant.time();
+        let meas: Vec<_> = (0..n).map(|i| plant.measurements(i)).collect();
+        let (ps, vs) = plant.steering_point();
+        // 2. pilot
+        let cmd = pilot.step(t, Some((ps, vs)));
+        // 3. agents
+        let u = agents
+            .iter_mut()
+            .zip(meas.iter())
+            .map(|(a, m)| a.step(m, &cmd))
+            .collect::<Result<Vec<_>>>()?;
+        let r = cmd.q.rotation();
+        let p = plant.positions();
+        let formation_errors = edges
+            .iter()
+            .map(|&(i, j)| {
+                let mut e =
+                    p[i] - p[j] - reference_offset(&r, &formation.shape[i], &formation.shape[j]);
+                for a in dof..3 {
+                    e[a] = 0.0;
+                }
+                e
+            })
+            .collect();
+        records.push(StepRecord {
+            t,
+            p: p.to_vec(),
+            v: plant.velocities().to_vec(),
+            u: u.clone(),
+            steering_point: ps,
+            steering_velocity: vs,
+            steering: cmd,
+            formation_errors,
+        });
+        // 4. plant
+        if k < steps {
+            plant.step(&u)?;
+        }
+    }
+    let max_err = |r: &StepRecord| {
+        r.formation_errors
+            .iter()
+            .map(|e| e.norm())
+            .fold(0.0, f64::max)
+    };
+    let last = records.last().expect("at least one record");
+    let summary = SimSummary {
+        steps,
+        final_time: last.t,
+        initial_steering_point: records[0].steering_point,
+        final_steering_point: last.steering_point,
+        max_final_formation_error: max_err(last),
+        peak_formation_error: records.iter().map(max_err).fold(0.0, f64::max),
+    };
+    Ok(SimResult {
+        dof,
+        dt,
+        edges,
+        records,
+        summary,
+    })
+}
+
+/// The trajectory as CSV text, one row per record and agent:
+/// `t,agent,px,py[,pz],vx,vy[,vz],ux,uy[,uz]` (agent from 1, only the dof axes; numbers in
+/// Rust's shortest round-trip form). Pure string building.
+pub fn trajectory_csv(result: &SimResult) -> String {
+    let axes = ["x", "y", "z"];
+    let dof = result.dof;
+    let mut out = String::from("t,agent");
+    for var in ["p", "v", "u"] {
+        for ax in &axes[..dof] {
+            let _ = write!(out, ",{var}{ax}");
+        }
+    }
+    out.push('\n');
+    for r in &result.records {
+        for i in 0..r.p.len() {
+            let _ = write!(out, "{:?},{}", r.t, i + 1);
+            for x in [&r.p[i], &r.v[i], &r.u[i]] {
+                for a in 0..dof {
+                    let _ = write!(out, ",{:?}", x[a]);
+                }
+            }
+            out.push('\n');
+        }
+    }
+    out
+}
