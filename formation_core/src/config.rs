@@ -587,6 +587,15 @@ pub fn matrix(
     Ok(linalg::from_rows(rows))
 }
 
+/// Rounds values that print as -0.000000 to 0 for messages.
+fn clean(x: f64) -> f64 {
+    if x.abs() < 5e-7 {
+        0.0
+    } else {
+        x
+    }
+}
+
 fn finite_vec(v: &[f64], source: &str, field: &str, len: Option<usize>) -> Result<()> {
     if let Some(l) = len {
         if v.len() != l {
@@ -666,6 +675,25 @@ impl Formation {
         let w = matrix(&raw.weights, source, "weights", None, Some(n_agents))?;
         let graph = SensingGraph::new(w, source)?;
         let shape = rows3(&raw.shape, n_agents, raw.dof, source, "shape")?;
+        // The offsets are relative to the steering point p^s = sum_i gamma_i p_i, so in
+        // formation sum_i gamma_i shape_i must vanish; otherwise a rotation of the virtual
+        // structure would accelerate the steering point through the feedforward (9).
+        let gamma = graph.gamma()?;
+        let centroid: Vector3<f64> = shape.iter().zip(gamma.iter()).map(|(d, g)| d * *g).sum();
+        let scale = shape.iter().map(|d| d.norm()).fold(1.0, f64::max);
+        if centroid.norm() > 1e-9 * scale {
+            return Err(CoreError::config(
+                source,
+                "shape",
+                format!(
+                    "the gamma-weighted centroid of the shape is ({:.6}, {:.6}, {:.6}), not 0: the offsets are relative to the steering point p^s = sum gamma_i p_i (gamma = {:?}), so sum gamma_i shape_i must be 0; subtract the centroid from every row",
+                    clean(centroid.x),
+                    clean(centroid.y),
+                    clean(centroid.z),
+                    gamma.iter().map(|g| (g * 1e6).round() / 1e6).collect::<Vec<_>>()
+                ),
+            ));
+        }
         if !(raw.sample_time.is_finite() && raw.sample_time > 0.0 && raw.sample_time <= 1.0) {
             return Err(CoreError::config(
                 source,

@@ -193,3 +193,20 @@ fn gains_for_another_graph_are_refused() {
         .check_fingerprint(&f)
         .unwrap();
 }
+
+#[test]
+fn shape_not_centred_on_the_steering_point() {
+    let t = paper_text().replace(
+        "  - [1.0, 1.0]\n  - [-1.0, 1.0]",
+        "  - [2.0, 1.0]\n  - [-1.0, 1.0]",
+    );
+    has(
+        &err(&t),
+        &[
+            "bad.yaml",
+            "shape",
+            "centroid",
+            "(0.250000, 0.000000, 0.000000)",
+        ],
+    );
+}

@@ -327,3 +327,57 @@ fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
     assert_eq!(run["certificate"]["certified"], true);
     assert_eq!(run["target_reached"], true);
 }
+
+#[test]
+fn refinement_reaches_three_times_the_papers_decay_with_damping_half_certified() {
+    let d = tempdir("refine");
+    let g = d.join("g.yaml");
+    let j = d.join("run.json");
+    let out = synth_tool(&[
+        "synth",
+        "--config",
+        "config/paper_case.yaml",
+        "--out",
+        g.to_str().unwrap(),
+        "--json",
+        j.to_str().unwrap(),
+        "--refine",
+        "--min-damping",
+        "0.5",
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let dom = run["dominant_pole_real"].as_f64().unwrap();
+    assert!(dom <= -2.0, "dominant {dom}");
+    assert!(run["worst_damping"].as_f64().unwrap() >= 0.5);
+    assert!(run["max_modulus"].as_f64().unwrap() < 28.0);
+    assert_eq!(run["region"][0].as_f64().unwrap(), 28.0, "r is kept");
+    assert!(
+        run["sigma"].as_f64().unwrap() <= -2.0,
+        "the certified region itself has sigma <= -2"
+    );
+    assert_eq!(
+        run["certificate"]["certified"], true,
+        "{}",
+        run["certificate"]
+    );
+    // independently of the synthesis: the written gains analyse to the same figures, and the
+    // controller's own poles apart from the integrator are stable
+    let v = synth_tool_json(&[
+        "analyze",
+        "--config",
+        "config/paper_case.yaml",
+        "--gains",
+        g.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!((v["dominant_pole_real"].as_f64().unwrap() - dom).abs() < 1e-9);
+    assert!(v["controller_non_integrator_abscissa"].as_f64().unwrap() < 0.0);
+    assert_eq!(v["regions"][0]["contains_all"], true);
+}

@@ -1,0 +1,182 @@
+//! Scaling of the synthesis with the number of agents: prints a Markdown table.
+//!
+//! For each N and graph family (directed ring with random chords; random geometric graph), the
+//! weights are scaled so that the paper's initial controller G_r(s) stabilises every mode
+//! (largest decay over a grid of scalings), the initial region is `r = 1.25 max|z|`,
+//! `qc = -30 r / 28`, `rho` the smallest holding the poles plus 0.1 % of |qc|, and the paper's
+//! shaping (tighten rho) runs for 5 outer iterations of at most 4 CCL steps — the same
+//! budget for every row, so rows compare the cost of the SDPs. `modal` runs for every N;
+//! `full` up to `SCALING_FULL_MAX` agents (default 16). `SCALING_NS` overrides the list of N
+//! (comma separated). Run: `cargo bench -p synth_tool --bench scaling`.
+
+use std::time::Instant;
+
+use formation_core::config::{Formulation, Shaping, SynthesisSpec, Tighten};
+use formation_core::{FormationModel, Region, SensingGraph};
+use nalgebra::DMatrix;
+use synth_tool::ccl;
+use synth_tool::lmi::{self, Clarabel, ParamSpace};
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn ring_chords(n: usize, seed: u64) -> DMatrix<f64> {
+    let mut rng = Rng(seed);
+    let mut w = DMatrix::zeros(n, n);
+    for i in 0..n {
+        w[(i, (i + 1) % n)] = 1.0;
+        for _ in 0..2 {
+            let j = (rng.next() % n as u64) as usize;
+            if j != i {
+                w[(i, j)] = 0.5;
+            }
+        }
+    }
+    w
+}
+
+fn random_geometric(n: usize, seed: u64) -> DMatrix<f64> {
+    let mut rng = Rng(seed);
+    let pts: Vec<(f64, f64)> = (0..n).map(|_| (rng.unit(), rng.unit())).collect();
+    let mut radius = (2.5 * (n as f64).ln() / n as f64).sqrt();
+    loop {
+        let w = DMatrix::from_fn(n, n, |i, j| {
+            let d = ((pts[i].0 - pts[j].0).powi(2) + (pts[i].1 - pts[j].1).powi(2)).sqrt();
+            if i != j && d < radius {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        if formation_core::graph::check_spanning_tree(&w).is_ok() {
+            return w;
+        }
+        radius *= 1.2;
+    }
+}
+
+fn main() {
+    let ns: Vec<usize> = std::env::var("SCALING_NS")
+        .ok()
+        .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![8, 16, 32, 64, 128]);
+    let full_max: usize = std::env::var("SCALING_FULL_MAX")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(16);
+    let init = formation_core::lti::controller_from_tf(
+        &[-84.88, -86.5776, -35.6496],
+        &[1.0, 10.20, 41.61, 0.0],
+        "bench",
+    )
+    .unwrap();
+    let space = ParamSpace::new(1, 3, true);
+    println!("| graph | N | modes | formulation | SDP variables | PSD cones | SDPs | s per SDP | accepted | sigma start -> end | total s |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for &n in &ns {
+        for (gname, w0) in [
+            ("ring+chords", ring_chords(n, 7 + n as u64)),
+            ("random geometric", random_geometric(n, 11 + n as u64)),
+        ] {
+            // scale the weights so the initial controller stabilises every mode, with the best decay
+            let mut best: Option<(f64, f64)> = None;
+            for k in 0..121 {
+                let kappa = 10f64.powf(-2.0 + 4.0 * k as f64 / 120.0);
+                let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
+                let Ok(m) = FormationModel::new(&g) else {
+                    continue;
+                };
+                let Ok(p) = m.formation_poles(&init) else {
+                    continue;
+                };
+                let dom = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+                if dom < 0.0 && best.is_none_or(|b| dom < b.1) {
+                    best = Some((kappa, dom));
+                }
+            }
+            let Some((kappa, _)) = best else {
+                println!("| {gname} | {n} | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph | – |");
+                continue;
+            };
+            let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
+            let model = FormationModel::new(&g).unwrap();
+            let poles = model.formation_poles(&init).unwrap();
+            let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            let r = (1.25 * maxmod).max(1.0);
+            let qc = -30.0 * r / 28.0;
+            let rho = poles
+                .iter()
+                .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
+                .fold(0.0, f64::max)
+                + 1e-3 * qc.abs();
+            let region0 = Region::new(r, qc, rho, "bench", "region").unwrap();
+            for form in [Formulation::Modal, Formulation::Full] {
+                if form == Formulation::Full && n > full_max {
+                    continue;
+                }
+                let spec = SynthesisSpec {
+                    order: 3,
+                    integral_action: true,
+                    design: formation_core::config::DesignMode::PerAxis,
+                    formulation: form,
+                    shaping: Shaping {
+                        tighten: Tighten::Rho,
+                        step: 0.2 * region0.sigma().abs(),
+                        min_step: 1e-9,
+                        grow: 1.0,
+                        max_iterations: 5,
+                        ccl_steps: 4,
+                        min_damping: None,
+                        target: None,
+                    },
+                    refine: None,
+                    check_dt: 0.01,
+                    lmi_margin: 1e-7,
+                };
+                let blocks = lmi::blocks(&model, &space, form);
+                let t = Instant::now();
+                let res = ccl::run_ccl(
+                    &model,
+                    &space,
+                    &blocks,
+                    &spec,
+                    &init,
+                    region0,
+                    &mut Clarabel::default(),
+                    &mut |_| {},
+                );
+                let secs = t.elapsed().as_secs_f64();
+                match res {
+                    Ok(res) => {
+                        let s = &res.stats;
+                        println!(
+                            "| {gname} | {n} | {} | {} | {} | {} | {} | {:.3} | {} | {:.4} -> {:.4} | {:.2} |",
+                            model.modes.len(),
+                            if form == Formulation::Modal { "modal" } else { "full" },
+                            s.sdp_size.0,
+                            s.sdp_size.1,
+                            s.sdps,
+                            s.solver_seconds / s.sdps.max(1) as f64,
+                            s.accepted,
+                            region0.sigma(),
+                            res.region.sigma(),
+                            secs
+                        );
+                    }
+                    Err(e) => println!("| {gname} | {n} | {} | {form:?} | – | – | – | – | – | error: {e} | {secs:.2} |", model.modes.len()),
+                }
+            }
+        }
+    }
+}
