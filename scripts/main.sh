@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The main job: analyse the paper's case (initial controller and the paper's gains (43)).
+# The main job on the paper's case: analysis of the paper's own controllers, CCL synthesis of
+# new gains with its report, and the refinement beyond the paper. Outputs in ${OUT:-out}/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -7,15 +8,21 @@ bash scripts/setup.sh
 export OPENBLAS_NUM_THREADS=1
 cargo build --release -q -p synth_tool
 out=${OUT:-out}
-mkdir -p "$out"
+mkdir -p "$out/synthesis" "$out/refined"
+tool=./target/release/synth_tool
+
 echo "== paper's initial controller G_r(s) on the paper's graph"
-./target/release/synth_tool analyze --config config/paper_case.yaml
+$tool analyze --config config/paper_case.yaml
 echo
-echo "== paper's gains (43)"
-./target/release/synth_tool analyze --config config/paper_case.yaml --gains config/gains_paper.yaml --dt 0.01
+echo "== paper's gains (43), with the sampled-data check at 100 Hz"
+$tool analyze --config config/paper_case.yaml --gains config/gains_paper.yaml --dt 0.01
 echo
-mkdir -p "$out/synthesis"
-echo "== CCL synthesis of the paper's case (shaping from config/paper_case.yaml), report in $out/synthesis"
-./target/release/synth_tool synth --config config/paper_case.yaml --out "$out/gains_synth.yaml" --report "$out/synthesis" --json "$out/synthesis/run.json"
+echo "== CCL synthesis (config/paper_case.yaml: damping-aware discs to sigma = -0.62, floor 0.38)"
+$tool synth --config config/paper_case.yaml --out "$out/gains_synth.yaml" \
+  --report "$out/synthesis" --json "$out/synthesis/run.json" --quiet
 echo
-./target/release/synth_tool analyze --config config/paper_case.yaml --gains "$out/gains_synth.yaml"
+echo "== CCL + refinement (damping >= 0.5, r = 28 kept)"
+$tool synth --config config/paper_case.yaml --out "$out/gains_refined.yaml" --refine --min-damping 0.5 \
+  --report "$out/refined" --json "$out/refined/run.json" --quiet
+echo
+echo "gains: $out/gains_synth.yaml, $out/gains_refined.yaml; reports: $out/synthesis/report.md, $out/refined/report.md"

@@ -160,13 +160,7 @@ pub fn modal_block(lambda: C64, c: &Controller) -> DMatrix<f64> {
     if lambda.im == 0.0 {
         return re;
     }
-    let im = build(lambda.im, false);
-    let mut out = DMatrix::zeros(2 * s, 2 * s);
-    out.view_mut((0, 0), (s, s)).copy_from(&re);
-    out.view_mut((s, s), (s, s)).copy_from(&re);
-    out.view_mut((0, s), (s, s)).copy_from(&(-&im));
-    out.view_mut((s, 0), (s, s)).copy_from(&im);
-    out
+    linalg::realify_parts(&re, &build(lambda.im, false))
 }
 
 /// Groups eigenvalues into distinct modes: conjugate pairs kept once (Im > 0), repeated values

@@ -76,17 +76,17 @@ pub fn eye(n: usize) -> DMatrix<f64> {
 /// Real representation `[[Re, -Im], [Im, Re]]` of a complex matrix. Its spectrum is the spectrum
 /// of `m` together with its complex conjugate.
 pub fn realify(m: &DMatrix<C64>) -> DMatrix<f64> {
-    let (r, c) = m.shape();
+    realify_parts(&m.map(|z| z.re), &m.map(|z| z.im))
+}
+
+/// `[[re, -im], [im, re]]`: the real form of the complex matrix `re + i im`, from its parts.
+pub fn realify_parts(re: &DMatrix<f64>, im: &DMatrix<f64>) -> DMatrix<f64> {
+    let (r, c) = re.shape();
     let mut out = DMatrix::zeros(2 * r, 2 * c);
-    for i in 0..r {
-        for j in 0..c {
-            let z = m[(i, j)];
-            out[(i, j)] = z.re;
-            out[(i, j + c)] = -z.im;
-            out[(i + r, j)] = z.im;
-            out[(i + r, j + c)] = z.re;
-        }
-    }
+    out.view_mut((0, 0), (r, c)).copy_from(re);
+    out.view_mut((r, c), (r, c)).copy_from(re);
+    out.view_mut((0, c), (r, c)).copy_from(&(-im));
+    out.view_mut((r, 0), (r, c)).copy_from(im);
     out
 }
 

@@ -2,8 +2,9 @@
 //!
 //! For each N and graph family (directed ring with random chords; random geometric graph), the
 //! weights are scaled so that the paper's initial controller G_r(s) stabilises every mode
-//! (largest decay over a grid of scalings), the initial region is `r = 1.25 max|z|`,
-//! `qc = -30 r / 28`, `rho` the smallest holding the poles plus 0.1 % of |qc|, and the paper's
+//! (largest decay over a grid of scalings), the initial region is `r = 3 max|z|` (the
+//! bandwidth LMI stays inactive), a flat disc through the dominant pole (`qc` far enough left
+//! that `sigma` is within 5 % of the dominant real part) with a 2 % margin, and the paper's
 //! shaping (tighten rho) runs for 5 outer iterations of at most 4 CCL steps — the same
 //! budget for every row, so rows compare the cost of the SDPs. `modal` runs for every N;
 //! `full` up to `SCALING_FULL_MAX` agents (default 16). `SCALING_NS` overrides the list of N
@@ -113,13 +114,17 @@ fn main() {
             let model = FormationModel::new(&g).unwrap();
             let poles = model.formation_poles(&init).unwrap();
             let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
-            let r = (1.25 * maxmod).max(1.0);
-            let qc = -30.0 * r / 28.0;
+            // a generous bandwidth bound (so its LMI stays inactive) and a flat disc through the
+            // dominant pole (sigma within 5 % of it), as the refinement does
+            let r = (3.0 * maxmod).max(1.0);
+            let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+            let ymax2 = poles.iter().map(|z| z.im * z.im).fold(0.0, f64::max);
+            let qc = -(ymax2 / (0.1 * dom.abs())).clamp(1.07 * r, 100.0 * r);
             let rho = poles
                 .iter()
                 .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
                 .fold(0.0, f64::max)
-                + 1e-3 * qc.abs();
+                + 0.02 * dom.abs();
             let region0 = Region::new(r, qc, rho, "bench", "region").unwrap();
             for form in [Formulation::Modal, Formulation::Full] {
                 if form == Formulation::Full && n > full_max {

@@ -84,14 +84,7 @@ pub fn disc_interval(poles: &[C64], zeta: f64) -> Option<(f64, f64)> {
 
 /// Best disc parameter `a` for poles (None when no disc of the family holds them all).
 pub fn best_disc(poles: &[C64], zeta: f64) -> Option<f64> {
-    let mut lo: f64 = 0.0;
-    let mut hi = f64::INFINITY;
-    for z in poles {
-        let (l, h) = interval(*z, zeta)?;
-        lo = lo.max(l);
-        hi = hi.min(h);
-    }
-    (lo <= hi && hi.is_finite()).then_some(hi)
+    disc_interval(poles, zeta).map(|(_, hi)| hi)
 }
 
 /// Per-constraint normalised violations for decay target `d`: `Re z <= -d`,

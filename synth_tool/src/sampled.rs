@@ -56,14 +56,7 @@ pub fn sampled_poles(model: &FormationModel, c: &Controller, dt: f64) -> Result<
         let m = if mode.lambda.im == 0.0 {
             block(mode.lambda.re, true)
         } else {
-            let re = block(mode.lambda.re, true);
-            let im = block(mode.lambda.im, false);
-            let mut out = DMatrix::zeros(2 * s, 2 * s);
-            out.view_mut((0, 0), (s, s)).copy_from(&re);
-            out.view_mut((s, s), (s, s)).copy_from(&re);
-            out.view_mut((0, s), (s, s)).copy_from(&(-&im));
-            out.view_mut((s, 0), (s, s)).copy_from(&im);
-            out
+            linalg::realify_parts(&block(mode.lambda.re, true), &block(mode.lambda.im, false))
         };
         let ev = linalg::eigenvalues(&m)?;
         for _ in 0..mode.multiplicity {

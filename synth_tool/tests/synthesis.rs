@@ -255,27 +255,10 @@ fn gains_yaml_round_trips_through_the_golden_format() {
 fn paper_shaping_reaches_the_papers_point() {
     // tighten rho only from 29.95 with r = 28, qc = -30, until the dominant pole is at least
     // as good as the paper's -0.61 with rho <= 29.54 (the paper: 82 iterations to 29.54).
-    let d = tempdir("paper-shaping");
-    let cfg = root().join("config/paper_shaping_rho.yaml");
-    let g = d.join("g.yaml");
-    let j = d.join("run.json");
-    let out = synth_tool(&[
-        "synth",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        g.to_str().unwrap(),
-        "--json",
-        j.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let (g, run) = synth_run(
+        "paper-shaping",
+        &["--config", "config/paper_shaping_rho.yaml"],
     );
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
     let rho = run["region"][2].as_f64().unwrap();
     let dom = run["dominant_pole_real"].as_f64().unwrap();
     assert!(rho <= 29.54, "rho {rho}");
@@ -297,26 +280,7 @@ fn paper_shaping_reaches_the_papers_point() {
 #[test]
 fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
     // config/paper_case.yaml: damping-aware discs, CCL alone (no refinement)
-    let d = tempdir("default-shaping");
-    let g = d.join("g.yaml");
-    let j = d.join("run.json");
-    let out = synth_tool(&[
-        "synth",
-        "--config",
-        "config/paper_case.yaml",
-        "--out",
-        g.to_str().unwrap(),
-        "--json",
-        j.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let (_, run) = synth_run("default-shaping", &["--config", "config/paper_case.yaml"]);
     let dom = run["dominant_pole_real"].as_f64().unwrap();
     let damp = run["worst_damping"].as_f64().unwrap();
     assert!(dom <= -0.61, "dominant {dom}");
@@ -330,29 +294,16 @@ fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
 
 #[test]
 fn refinement_reaches_three_times_the_papers_decay_with_damping_half_certified() {
-    let d = tempdir("refine");
-    let g = d.join("g.yaml");
-    let j = d.join("run.json");
-    let out = synth_tool(&[
-        "synth",
-        "--config",
-        "config/paper_case.yaml",
-        "--out",
-        g.to_str().unwrap(),
-        "--json",
-        j.to_str().unwrap(),
-        "--refine",
-        "--min-damping",
-        "0.5",
-        "--quiet",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let (g, run) = synth_run(
+        "refine",
+        &[
+            "--config",
+            "config/paper_case.yaml",
+            "--refine",
+            "--min-damping",
+            "0.5",
+        ],
     );
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
     let dom = run["dominant_pole_real"].as_f64().unwrap();
     assert!(dom <= -2.0, "dominant {dom}");
     assert!(run["worst_damping"].as_f64().unwrap() >= 0.5);

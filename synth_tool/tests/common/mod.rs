@@ -61,3 +61,28 @@ pub fn tempdir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Runs `synth_tool synth` with `args` plus `--out`, `--json` and `--quiet` into a fresh
+/// directory named `name`; asserts success and returns (gains path, run JSON).
+pub fn synth_run(name: &str, args: &[&str]) -> (PathBuf, serde_json::Value) {
+    let d = tempdir(name);
+    let g = d.join("g.yaml");
+    let j = d.join("run.json");
+    let mut all: Vec<&str> = vec!["synth"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&[
+        "--out",
+        g.to_str().unwrap(),
+        "--json",
+        j.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let out = synth_tool(&all);
+    assert!(
+        out.status.success(),
+        "synth_tool {all:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    (g, run)
+}
