@@ -109,5 +109,13 @@ pub fn summary(res: &SynthOutput) -> String {
         res.ccl.stats.sdp_failures,
         res.seconds,
         if res.certificate.certified { "certified" } else { "NOT certified" }
-    )
+    ) + &res.sampled.as_ref().map_or(String::new(), |sd| {
+        format!(
+            "; sampled at dt = {} s: dominant {:.4}, worst damping {:.4}, {}",
+            sd.dt,
+            sd.dominant_pole_real,
+            sd.worst_damping,
+            if sd.in_regions.iter().all(|&b| b) { "inside the region" } else { "NOT inside the region" }
+        )
+    })
 }

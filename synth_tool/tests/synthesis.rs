@@ -332,3 +332,22 @@ fn refinement_reaches_three_times_the_papers_decay_with_damping_half_certified()
     assert!(v["controller_non_integrator_abscissa"].as_f64().unwrap() < 0.0);
     assert_eq!(v["regions"][0]["contains_all"], true);
 }
+
+#[test]
+fn an_unreachable_specification_states_the_best_region_and_fails() {
+    let d = tempdir("infeasible");
+    let text = std::fs::read_to_string(root().join("config/paper_shaping_rho.yaml"))
+        .unwrap()
+        .replace("target: 29.38", "target: 20.0")
+        .replace("max_iterations: 200", "max_iterations: 2");
+    let cfg = d.join("c.yaml");
+    std::fs::write(&cfg, text).unwrap();
+    let g = d.join("g.yaml");
+    let out = synth_tool(&["synth", "--config", cfg.to_str().unwrap(), "--out", g.to_str().unwrap(), "--quiet"]);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("specification not met") && e.contains("best region reached") && e.contains("target 20"), "{e}");
+    // the best gains reached are still written, and they are certified for the region stated
+    let written = std::fs::read_to_string(&g).unwrap();
+    assert!(written.contains("certified: true"), "{written}");
+}
