@@ -1,16 +1,746 @@
-//! `plant_sim`: NOT IMPLEMENTED YET (skeleton). The ROS 2 runtime is tracked as its own issue; this
-//! binary refuses to run rather than pretend to work.
+//! `plant_sim`: the simulated plant and the owner of simulated time (ARCHITECTURE.md). It
+//! integrates the double integrators (1) with the scenario's disturbances
+//! (`formation_core::plant::Plant`), plays every sensor of the graph on
+//! `/agent_<i>/relative_position/agent_<j>`, and publishes `/agent_<i>/odom`,
+//! `/formation/steering_point`, `/formation/markers` and `/clock`.
+//!
+//! * Lockstep (default): at each t_k it publishes `/clock` t_k and every measurement and the
+//!   steering point stamped t_k, then waits until it holds u_i stamped t_k from all N agents
+//!   and the pilot's steering command stamped t_k, records the step, and advances. The run is
+//!   therefore `formation_core::sim::simulate` over DDS, to the bit.
+//! * Real time (`--realtime`): it steps on the wall clock every dt, applying the last command
+//!   of each agent (zero-order hold, zero before the first); a command older than
+//!   `--stale-after` seconds is counted stale.
+//!
+//! Every step is recorded to `<out>/trajectory.csv` (`formation_core::sim::trajectory_csv`'s
+//! format) and the run's figures to `<out>/summary.json`.
 
-const HELP: &str = "plant_sim: SKELETON, NOT IMPLEMENTED YET.
-The ROS 2 runtime (agent_node, pilot_node, plant_sim) is not built yet; this binary does nothing
-and exits with status 2. Use `synth_tool analyze` / `synth_tool synth` for the offline half.";
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use formation_core::config::{self, Scenario};
+use formation_core::pilot::SteeringCommand as CoreSteering;
+use formation_core::plant::Plant;
+use formation_core::sim::StepRecord;
+use formation_core::vstruct::VirtualStructure;
+use formation_core::Formation;
+use formation_msgs::{
+    AccelStamped, Clock, ColorRGBA, Header, Marker, MarkerArray, Odometry, Point, SteeringCommand,
+    Vector3, Vector3Stamped,
+};
+use formation_ros::context::{create_context, DdsEnv};
+use formation_ros::convert::{self, StepClock};
+use formation_ros::counters::Counters;
+use formation_ros::logging::Logger;
+use formation_ros::node::{self, RosNode};
+use formation_ros::ros_args::CommandLine;
+use formation_ros::settings::{self, Kind, Settings, Spec};
+use formation_ros::{load, qos, record, topics, Error, Result};
+use nalgebra::Vector3 as V3;
+use ros2_client::Publisher;
+use tokio::sync::mpsc;
+
+const PROGRAM: &str = "plant_sim";
+const ABOUT: &str = "plant_sim: simulated double integrators, sensors and time of the formation.";
+
+const SPECS: &[Spec] = &[
+    Spec {
+        name: "config",
+        kind: Kind::String,
+        default: "config/paper_case.yaml",
+        help: "formation file",
+    },
+    Spec {
+        name: "scenario",
+        kind: Kind::String,
+        default: "sim2",
+        help: "scenario of the formation file (initial state, disturbances, noise, duration)",
+    },
+    Spec {
+        name: "duration",
+        kind: Kind::Double,
+        default: "0",
+        help: "length of the run, s (0: the scenario's)",
+    },
+    Spec {
+        name: "out",
+        kind: Kind::String,
+        default: "",
+        help: "directory for trajectory.csv and summary.json (empty: write nothing)",
+    },
+    Spec {
+        name: "realtime",
+        kind: Kind::Bool,
+        default: "false",
+        help: "real-time mode: step on the wall clock, hold the last commands (default: lockstep)",
+    },
+    Spec {
+        name: "stale_after",
+        kind: Kind::Double,
+        default: "0.05",
+        help: "real time: a command older than this (s) is counted stale",
+    },
+    Spec {
+        name: "step_timeout",
+        kind: Kind::Double,
+        default: "10",
+        help: "lockstep: give up when a step's inputs are not all in after this long, s",
+    },
+    Spec {
+        name: "startup_timeout",
+        kind: Kind::Double,
+        default: "60",
+        help: "lockstep: the same for the first step (discovery of every node), s",
+    },
+    Spec {
+        name: "markers_every",
+        kind: Kind::Integer,
+        default: "10",
+        help: "publish /formation/markers every this many steps (0: never)",
+    },
+    Spec {
+        name: "odom_every",
+        kind: Kind::Integer,
+        default: "1",
+        help: "publish /agent_<i>/odom and the steering point odometry every this many steps",
+    },
+    Spec {
+        name: "inject_nan_at",
+        kind: Kind::Integer,
+        default: "-1",
+        help:
+            "test: at this step publish a NaN measurement and steering point before the valid ones",
+    },
+    Spec {
+        name: "parameter_services",
+        kind: Kind::Bool,
+        default: "true",
+        help: "offer the rcl_interfaces parameter services (ros2 param ...)",
+    },
+];
+
+enum Input {
+    Command(usize, std::result::Result<AccelStamped, String>),
+    Steering(std::result::Result<SteeringCommand, String>),
+}
+
+const LIMIT: Duration = Duration::from_secs(1);
+
+struct Outputs {
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    dir: Option<std::path::PathBuf>,
+}
+
+struct Io {
+    clock: StepClock,
+    edges: Vec<(usize, usize)>,
+    measurements: Vec<Publisher<Vector3Stamped>>,
+    steering_point: Publisher<Odometry>,
+    odom: Vec<Publisher<Odometry>>,
+    markers: Publisher<MarkerArray>,
+    clock_pub: Publisher<Clock>,
+    odom_every: u64,
+    markers_every: u64,
+    inject: Option<u64>,
+    log: std::sync::Arc<Logger>,
+}
+
+impl Io {
+    fn warn_publish<E: std::fmt::Debug>(
+        &self,
+        what: &str,
+        r: std::result::Result<(), E>,
+        c: &mut Counters,
+    ) {
+        if let Err(e) = r {
+            c.bump("publish_failed");
+            self.log.warn_limited("publish", LIMIT, || {
+                format!("publishing {what} failed: {e:?}")
+            });
+        }
+    }
+
+    /// Publishes the clock, every sensor and the steering point for step k.
+    fn publish_inputs(&self, k: u64, plant: &Plant, c: &mut Counters) {
+        let stamp = self.clock.stamp(k);
+        self.warn_publish("/clock", self.clock_pub.publish(Clock { clock: stamp }), c);
+        let (ps, vs) = plant.steering_point();
+        if self.inject == Some(k) {
+            if let Some(p) = self.measurements.first() {
+                let nan = V3::new(f64::NAN, 0.0, 0.0);
+                self.warn_publish(
+                    "a NaN measurement",
+                    p.publish(convert::measurement_msg(stamp, &nan)),
+                    c,
+                );
+            }
+            let bad = convert::odometry(stamp, "steering_point", &V3::new(f64::NAN, 0.0, 0.0), &vs);
+            self.warn_publish("a NaN steering point", self.steering_point.publish(bad), c);
+            c.bump("injected_nan");
+            let (i, j) = self.edges[0];
+            self.log.warn(&format!(
+                "test: injected a NaN measurement on {} and a NaN steering point at step {k}",
+                topics::relative_position(i + 1, j + 1)
+            ));
+        }
+        let mut by_agent: BTreeMap<usize, Vec<(usize, V3<f64>)>> = BTreeMap::new();
+        for (e, pubr) in self.edges.iter().zip(&self.measurements) {
+            let m = by_agent
+                .entry(e.0)
+                .or_insert_with(|| plant.measurements(e.0));
+            let d = m
+                .iter()
+                .find(|(j, _)| *j == e.1)
+                .map(|(_, d)| *d)
+                .unwrap_or_default();
+            self.warn_publish(
+                "a measurement",
+                pubr.publish(convert::measurement_msg(stamp, &d)),
+                c,
+            );
+        }
+        self.warn_publish(
+            "the steering point",
+            self.steering_point
+                .publish(convert::odometry(stamp, "steering_point", &ps, &vs)),
+            c,
+        );
+        if self.odom_every > 0 && k.is_multiple_of(self.odom_every) {
+            for (i, p) in self.odom.iter().enumerate() {
+                let o = convert::odometry(
+                    stamp,
+                    &format!("agent_{}", i + 1),
+                    &plant.positions()[i],
+                    &plant.velocities()[i],
+                );
+                self.warn_publish("odometry", p.publish(o), c);
+            }
+        }
+    }
+
+    fn publish_markers(&self, k: u64, formation: &Formation, rec: &StepRecord, c: &mut Counters) {
+        if self.markers_every == 0 || !k.is_multiple_of(self.markers_every) {
+            return;
+        }
+        let header = Header::world(self.clock.stamp(k));
+        let pt = |v: &V3<f64>| Point::new(v.x, v.y, v.z);
+        let marker =
+            |ns: &str, id: i32, kind: i32, scale: f64, color: ColorRGBA, points: Vec<Point>| {
+                Marker {
+                    header: header.clone(),
+                    ns: ns.to_string(),
+                    id,
+                    r#type: kind,
+                    action: Marker::ADD,
+                    scale: Vector3::new(scale, scale, scale),
+                    color,
+                    points,
+                    ..Marker::default()
+                }
+            };
+        let vs = VirtualStructure {
+            q: rec.steering.q,
+            omega: rec.steering.omega,
+        };
+        let desired: Vec<Point> = formation
+            .shape
+            .iter()
+            .map(|d| pt(&(rec.steering_point + vs.reference(d, &rec.steering.tau).position)))
+            .collect();
+        let edges: Vec<Point> = formation
+            .graph
+            .edges()
+            .iter()
+            .flat_map(|&(i, j)| [pt(&rec.p[i]), pt(&rec.p[j])])
+            .collect();
+        let array = MarkerArray {
+            markers: vec![
+                marker(
+                    "agents",
+                    0,
+                    Marker::SPHERE_LIST,
+                    0.3,
+                    ColorRGBA::new(0.1, 0.4, 1.0, 1.0),
+                    rec.p.iter().map(pt).collect(),
+                ),
+                marker(
+                    "sensing_edges",
+                    1,
+                    Marker::LINE_LIST,
+                    0.03,
+                    ColorRGBA::new(0.6, 0.6, 0.6, 1.0),
+                    edges,
+                ),
+                marker(
+                    "steering_point",
+                    2,
+                    Marker::SPHERE_LIST,
+                    0.2,
+                    ColorRGBA::new(1.0, 0.2, 0.1, 1.0),
+                    vec![pt(&rec.steering_point)],
+                ),
+                marker(
+                    "desired_shape",
+                    3,
+                    Marker::SPHERE_LIST,
+                    0.3,
+                    ColorRGBA::new(0.1, 0.9, 0.2, 0.4),
+                    desired,
+                ),
+            ],
+        };
+        self.warn_publish("markers", self.markers.publish(array), c);
+    }
+}
+
+fn write_summary(out: &Outputs, value: &serde_json::Value, log: &Logger) -> Result<()> {
+    if let Some(dir) = &out.dir {
+        let path = dir.join("summary.json");
+        let text = serde_json::to_string_pretty(value).unwrap_or_default();
+        std::fs::write(&path, text + "\n")
+            .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))?;
+        log.info(&format!("wrote {}", path.display()));
+    }
+    Ok(())
+}
+
+fn csv_write(out: &mut Outputs, text: &str) -> Result<()> {
+    if let Some(w) = out.csv.as_mut() {
+        w.write_all(text.as_bytes())
+            .map_err(|e| Error::runtime(format!("writing trajectory.csv: {e}")))?;
+    }
+    Ok(())
+}
+
+fn vec_dof(v: &V3<f64>, dof: usize) -> serde_json::Value {
+    serde_json::Value::from(v.iter().take(dof).copied().collect::<Vec<f64>>())
+}
+
+/// The reference of the steering point: the steering controller's, else where it started.
+fn steering_reference(scenario: &Scenario, initial: &V3<f64>) -> V3<f64> {
+    match &scenario.pilot {
+        config::Pilot::Steering { reference, .. } => *reference,
+        _ => *initial,
+    }
+}
+
+async fn run() -> Result<()> {
+    let cl = CommandLine::from_env()?;
+    if settings::wants_help(&cl) {
+        println!("{}", settings::help(PROGRAM, ABOUT, SPECS));
+        return Ok(());
+    }
+    let (ns, name) = node::identity(&cl.ros, "plant_sim");
+    let settings = Settings::resolve(SPECS, &cl, &[node::fqn(&ns, &name)])?;
+    let formation = load::formation(settings.string("config"))?;
+    let scenario = load::scenario(&formation, settings.string("scenario"))?;
+    let dt = formation.sample_time;
+    let clock = StepClock::new(dt);
+    let duration = match settings.double("duration") {
+        0.0 => scenario.duration,
+        d if d.is_finite() && d > 0.0 => d,
+        d => {
+            return Err(Error::config(format!(
+                "duration must be > 0 s (or 0: the scenario's), got {d}"
+            )))
+        }
+    };
+    let steps = ((duration / dt).round() as u64).max(1);
+    let mut plant = Plant::new(&formation, &scenario, dt)?;
+    let realtime = settings.boolean("realtime");
+    let n = formation.agents();
+    let dof = formation.dof;
+    let every = |name: &str| -> Result<u64> {
+        u64::try_from(settings.integer(name)).map_err(|_| {
+            Error::config(format!(
+                "{name} must be >= 0, got {}",
+                settings.integer(name)
+            ))
+        })
+    };
+    let (odom_every, markers_every) = (every("odom_every")?, every("markers_every")?);
+    let timeout = |name: &str| -> Result<Duration> {
+        let s = settings.double(name);
+        if s.is_finite() && s > 0.0 {
+            Ok(Duration::from_secs_f64(s))
+        } else {
+            Err(Error::config(format!("{name} must be > 0 s, got {s}")))
+        }
+    };
+    let (step_timeout, startup_timeout) = (timeout("step_timeout")?, timeout("startup_timeout")?);
+    let stale_steps = (settings.double("stale_after") / dt).round().max(1.0) as u64;
+
+    let mut out = Outputs {
+        csv: None,
+        dir: None,
+    };
+    if !settings.string("out").is_empty() {
+        let dir = std::path::PathBuf::from(settings.string("out"));
+        std::fs::create_dir_all(&dir).map_err(|e| {
+            Error::config(format!(
+                "{}: cannot create the output directory: {e}",
+                dir.display()
+            ))
+        })?;
+        let path = dir.join("trajectory.csv");
+        let f = std::fs::File::create(&path)
+            .map_err(|e| Error::config(format!("{}: cannot create: {e}", path.display())))?;
+        out.csv = Some(std::io::BufWriter::new(f));
+        out.dir = Some(dir);
+    }
+
+    let env = DdsEnv::from_env()?;
+    let ctx = create_context(&env)?;
+    let mut rn = RosNode::new(&ctx, &ns, &name, &cl.ros, &settings, &[])?;
+    let log = rn.log.clone();
+    log.info(&env.describe());
+    let edges = formation.graph.edges();
+    let mut measurements = Vec::new();
+    for &(i, j) in &edges {
+        measurements.push(rn.publisher::<Vector3Stamped>(
+            &topics::relative_position(i + 1, j + 1),
+            qos::data(realtime, true),
+        )?);
+    }
+    let steering_point =
+        rn.publisher::<Odometry>(topics::STEERING_POINT, qos::data(realtime, true))?;
+    let mut odom = Vec::new();
+    for i in 1..=n {
+        odom.push(rn.publisher::<Odometry>(&topics::odom(i), qos::VIEWER)?);
+    }
+    let markers = rn.publisher::<MarkerArray>(topics::MARKERS, qos::VIEWER)?;
+    let clock_pub = rn.publisher::<Clock>(topics::CLOCK, qos::CLOCK)?;
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    for i in 0..n {
+        let sub =
+            rn.subscription::<AccelStamped>(&topics::cmd_accel(i + 1), qos::data(realtime, false))?;
+        node::forward(sub, tx.clone(), move |r| Input::Command(i, r));
+    }
+    let sub = rn.subscription::<SteeringCommand>(topics::STEERING, qos::data(realtime, false))?;
+    node::forward(sub, tx, Input::Steering);
+    if settings.boolean("parameter_services") {
+        rn.spawn_spinner()?;
+    }
+    log.info(&format!(
+        "scenario `{}` of {}: {n} agents, dof {dof}, dt {dt} s, {steps} steps ({duration} s), {} mode; {}",
+        scenario.name,
+        formation.source,
+        if realtime { "real-time" } else { "lockstep" },
+        settings.summary()
+    ));
+    let io = Io {
+        clock,
+        edges: edges.clone(),
+        measurements,
+        steering_point,
+        odom,
+        markers,
+        clock_pub,
+        odom_every,
+        markers_every,
+        inject: u64::try_from(settings.integer("inject_nan_at")).ok(),
+        log: log.clone(),
+    };
+
+    let mut counters = Counters::default();
+    let mut first: Option<StepRecord> = None;
+    let mut last: Option<StepRecord> = None;
+    let mut peak = 0.0f64;
+    let mut started = Instant::now();
+    let shutdown = formation_ros::shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut held: Vec<Option<(u64, V3<f64>)>> = vec![None; n];
+    let mut latest_steering: Option<(u64, CoreSteering)> = None;
+    let mut interval = tokio::time::interval(Duration::from_secs_f64(dt));
+    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut k: u64 = 0;
+    let mut aborted: Option<String> = None;
+
+    // one step's bookkeeping, the same in both modes
+    let finish_step = |k: u64,
+                       plant: &mut Plant,
+                       u: Vec<V3<f64>>,
+                       steering: CoreSteering,
+                       out: &mut Outputs,
+                       counters: &mut Counters|
+     -> Result<StepRecord> {
+        let (ps, vs) = plant.steering_point();
+        let rec = StepRecord {
+            t: plant.time(),
+            p: plant.positions().to_vec(),
+            v: plant.velocities().to_vec(),
+            u: u.clone(),
+            steering_point: ps,
+            steering_velocity: vs,
+            steering,
+            formation_errors: record::formation_errors(&formation, plant.positions(), &steering),
+        };
+        csv_write(out, &record::csv_rows(dof, dt, &rec, k == 0))?;
+        io.publish_markers(k, &formation, &rec, counters);
+        if k < steps {
+            plant.step(&u)?;
+        }
+        Ok(rec)
+    };
+
+    let absorb = |ev: Input,
+                  held: &mut Vec<Option<(u64, V3<f64>)>>,
+                  latest_steering: &mut Option<(u64, CoreSteering)>,
+                  counters: &mut Counters| {
+        match ev {
+            Input::Command(i, r) => match r.map_err(|e| format!("unreadable: {e}")).and_then(|m| {
+                let kk = clock
+                    .step_of(&m.header.stamp)
+                    .ok_or_else(|| "stamp off the sample grid".to_string())?;
+                Ok((kk, convert::command(&m)?))
+            }) {
+                Ok((kk, u)) => {
+                    if held[i].is_none_or(|(hk, _)| kk >= hk) {
+                        held[i] = Some((kk, u));
+                    } else {
+                        counters.bump("late_command");
+                    }
+                }
+                Err(e) => {
+                    counters.bump("dropped_command");
+                    log.warn_limited("cmd", LIMIT, || {
+                        format!("dropped a command of agent {}: {e}", i + 1)
+                    });
+                }
+            },
+            Input::Steering(r) => match r.and_then(|m| {
+                let kk = clock
+                    .step_of(&m.header.stamp)
+                    .ok_or_else(|| "stamp off the sample grid".to_string())?;
+                Ok((kk, convert::steering(&m)?))
+            }) {
+                Ok((kk, st)) => {
+                    if latest_steering.is_none_or(|(lk, _)| kk >= lk) {
+                        *latest_steering = Some((kk, st));
+                    }
+                }
+                Err(_) => counters.bump("dropped_steering"),
+            },
+        }
+    };
+    if realtime {
+        // warm-up: step 0 is published again every 50 ms until every agent and the pilot
+        // answered it (or the start-up timeout), so the wall clock starts with all nodes matched
+        log.info("real time: warming up (step 0 repeated until every node answered)");
+        let deadline = tokio::time::Instant::now() + startup_timeout;
+        'warm: while held.iter().any(|h| h.is_none()) || latest_steering.is_none() {
+            if tokio::time::Instant::now() >= deadline {
+                log.warn("real time: not every node answered step 0 before the start-up timeout; starting anyway");
+                break;
+            }
+            io.publish_inputs(0, &plant, &mut counters);
+            let until = tokio::time::Instant::now() + Duration::from_millis(50);
+            loop {
+                tokio::select! {
+                    _ = &mut shutdown => { aborted = Some("interrupted while warming up".to_string()); break 'warm; }
+                    _ = tokio::time::sleep_until(until) => break,
+                    ev = rx.recv() => match ev {
+                        Some(ev) => absorb(ev, &mut held, &mut latest_steering, &mut counters),
+                        None => break 'warm,
+                    },
+                }
+            }
+        }
+        log.info("real time: stepping on the wall clock");
+        started = Instant::now();
+        interval.reset_immediately();
+        'rt: while aborted.is_none() && k <= steps {
+            tokio::select! {
+                _ = &mut shutdown => { aborted = Some(format!("interrupted at step {k}")); break 'rt; }
+                ev = rx.recv() => {
+                    let Some(ev) = ev else { break 'rt };
+                    absorb(ev, &mut held, &mut latest_steering, &mut counters);
+                }
+                tick = interval.tick() => {
+                    if tick.elapsed() > Duration::from_secs_f64(dt) { counters.bump("overrun"); }
+                    io.publish_inputs(k, &plant, &mut counters);
+                    let mut u = Vec::with_capacity(n);
+                    for (i, h) in held.iter().enumerate() {
+                        match h {
+                            Some((hk, ui)) => {
+                                if hk + stale_steps < k {
+                                    counters.bump("stale_command");
+                                    log.warn_limited("stale", LIMIT, || format!("the command of agent {} (step {hk}) is stale at step {k}", i + 1));
+                                }
+                                u.push(*ui);
+                            }
+                            None => { counters.bump("no_command_yet"); u.push(V3::zeros()); }
+                        }
+                    }
+                    let s = latest_steering.map(|(_, s)| s).unwrap_or_default();
+                    let rec = finish_step(k, &mut plant, u, s, &mut out, &mut counters)?;
+                    peak = peak.max(record::max_error(&rec));
+                    if first.is_none() { first = Some(rec.clone()); }
+                    last = Some(rec);
+                    k += 1;
+                }
+            }
+        }
+    } else {
+        'lock: while k <= steps {
+            io.publish_inputs(k, &plant, &mut counters);
+            if k == 0 {
+                log.info("lockstep: step 0 published, waiting for the pilot and every agent");
+            }
+            let mut u: BTreeMap<usize, V3<f64>> = BTreeMap::new();
+            let mut steering: Option<CoreSteering> = None;
+            let deadline = tokio::time::Instant::now()
+                + if k == 0 {
+                    startup_timeout
+                } else {
+                    step_timeout
+                };
+            while u.len() < n || steering.is_none() {
+                let ev = tokio::select! {
+                    _ = &mut shutdown => { aborted = Some(format!("interrupted at step {k}")); break 'lock; }
+                    _ = tokio::time::sleep_until(deadline) => {
+                        let missing: Vec<usize> = (1..=n).filter(|i| !u.contains_key(&(i - 1))).collect();
+                        aborted = Some(format!(
+                            "lockstep stalled at step {k} (t = {} s): after {:?} no command from agents {missing:?}{}",
+                            clock.time(k),
+                            if k == 0 { startup_timeout } else { step_timeout },
+                            if steering.is_none() { " and no steering command from the pilot" } else { "" }
+                        ));
+                        break 'lock;
+                    }
+                    ev = rx.recv() => match ev { Some(ev) => ev, None => break 'lock },
+                };
+                match ev {
+                    Input::Command(i, r) => {
+                        let m = match r {
+                            Ok(m) => m,
+                            Err(e) => {
+                                counters.bump("dropped_command_unreadable");
+                                log.warn_limited("cmd_unreadable", LIMIT, || {
+                                    format!("dropped an unreadable command of agent {}: {e}", i + 1)
+                                });
+                                continue;
+                            }
+                        };
+                        match clock.step_of(&m.header.stamp) {
+                            Some(kk) if kk == k => match convert::command(&m) {
+                                Ok(ui) => {
+                                    if u.insert(i, ui).is_some() {
+                                        counters.bump("duplicate_command");
+                                    }
+                                }
+                                Err(e) => {
+                                    counters.bump("dropped_command_invalid");
+                                    log.warn_limited("cmd_invalid", LIMIT, || {
+                                        format!(
+                                            "dropped the command of agent {} at step {k}: {e}",
+                                            i + 1
+                                        )
+                                    });
+                                }
+                            },
+                            Some(kk) if kk < k => counters.bump("late_command"),
+                            other => {
+                                counters.bump("dropped_command_unexpected_stamp");
+                                log.warn_limited("cmd_stamp", LIMIT, || format!("dropped a command of agent {} for step {other:?} while at step {k}", i + 1));
+                            }
+                        }
+                    }
+                    Input::Steering(r) => {
+                        let m = match r {
+                            Ok(m) => m,
+                            Err(_) => {
+                                counters.bump("dropped_steering_unreadable");
+                                continue;
+                            }
+                        };
+                        match clock.step_of(&m.header.stamp) {
+                            Some(kk) if kk == k => match convert::steering(&m) {
+                                Ok(s) => {
+                                    steering = Some(s);
+                                }
+                                Err(_) => counters.bump("dropped_steering_invalid"),
+                            },
+                            Some(kk) if kk < k => counters.bump("late_steering"),
+                            _ => counters.bump("dropped_steering_unexpected_stamp"),
+                        }
+                    }
+                }
+            }
+            if k == 0 {
+                log.info("lockstep: every node answered step 0, running");
+                started = Instant::now();
+            }
+            let u: Vec<V3<f64>> = (0..n).map(|i| u[&i]).collect();
+            let rec = finish_step(
+                k,
+                &mut plant,
+                u,
+                steering.expect("loop condition"),
+                &mut out,
+                &mut counters,
+            )?;
+            peak = peak.max(record::max_error(&rec));
+            if first.is_none() {
+                first = Some(rec.clone());
+            }
+            last = Some(rec);
+            k += 1;
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    if let Some(w) = out.csv.as_mut() {
+        w.flush()
+            .map_err(|e| Error::runtime(format!("writing trajectory.csv: {e}")))?;
+    }
+    let done = k.saturating_sub(1);
+    let summary = match (&first, &last) {
+        (Some(f), Some(l)) => {
+            let s = record::summary(f, l, done as usize, peak);
+            let reference = steering_reference(&scenario, &s.initial_steering_point);
+            serde_json::json!({
+                "scenario": scenario.name,
+                "config": formation.source,
+                "mode": if realtime { "realtime" } else { "lockstep" },
+                "completed": aborted.is_none(),
+                "agents": n,
+                "dof": dof,
+                "dt": dt,
+                "steps": s.steps,
+                "final_time": s.final_time,
+                "final_formation_error": s.max_final_formation_error,
+                "peak_formation_error": s.peak_formation_error,
+                "initial_steering_point": vec_dof(&s.initial_steering_point, dof),
+                "final_steering_point": vec_dof(&s.final_steering_point, dof),
+                "steering_point_reference": vec_dof(&reference, dof),
+                "final_steering_point_error": (s.final_steering_point - reference).norm(),
+                "wall_time_s": wall,
+                "steps_per_second": if wall > 0.0 { s.steps as f64 / wall } else { 0.0 },
+                "counters": counters.to_json(),
+                "csv": "trajectory.csv",
+            })
+        }
+        _ => {
+            serde_json::json!({"scenario": scenario.name, "completed": false, "steps": 0, "counters": counters.to_json()})
+        }
+    };
+    write_summary(&out, &summary, &log)?;
+    match aborted {
+        Some(why) => Err(Error::runtime(why)),
+        None => {
+            log.info(&format!(
+                "done: {} steps in {wall:.2} s ({:.0} steps/s), final formation error {:.3e} m, final steering point {}",
+                done,
+                done as f64 / wall.max(1e-9),
+                summary["final_formation_error"].as_f64().unwrap_or(f64::NAN),
+                summary["final_steering_point"]
+            ));
+            Ok(())
+        }
+    }
+}
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!("{HELP}");
-    } else {
-        eprintln!("{HELP}");
-    }
-    std::process::exit(2);
+    formation_ros::main_with(PROGRAM, run)
 }

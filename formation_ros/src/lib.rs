@@ -1,0 +1,81 @@
+//! # formation_ros
+//!
+//! The ROS 2 plumbing that `agent_node`, `pilot_node` and `plant_sim` share, so that the three
+//! binaries only move numbers between topics and `formation_core`:
+//!
+//! * [`ros_args`]: the `--ros-args` convention (`-r __ns:=`, `-r __node:=`, topic remaps,
+//!   `-p name:=value`, `--params-file`, `--log-level`);
+//! * [`params`]: parameter values and the `node: ros__parameters:` params-file format;
+//! * [`settings`]: one table of settings per binary, each a flag and a read-only ROS 2
+//!   parameter;
+//! * [`context`]: the DDS participant (`ROS_DOMAIN_ID`, loopback-only discovery);
+//! * [`qos`]: the QoS profile of every topic; [`topics`]: the topic names;
+//! * [`node`]: node creation, typed publishers/subscriptions, forwarding into channels;
+//! * [`logging`]: stderr + `/rosout`, rate-limited warnings;
+//! * [`convert`]: messages <-> `formation_core` values, stamps <-> steps, input validation;
+//! * [`load`]: configuration files and agent selections with errors naming file/field/agent;
+//! * [`record`]: the run figures of `formation_core::sim`, for the plant's CSV and summary.
+
+#![deny(missing_docs)]
+
+pub mod context;
+pub mod convert;
+pub mod counters;
+pub mod error;
+pub mod load;
+pub mod logging;
+pub mod node;
+pub mod params;
+pub mod qos;
+pub mod record;
+pub mod ros_args;
+pub mod settings;
+pub mod topics;
+
+pub use error::{Error, Result};
+
+/// Runs `f` on a single-threaded tokio runtime and exits the process with its verdict: 0, or
+/// the error printed as `<program>: error: ...` and [`Error::exit_code`].
+pub fn main_with<F, Fut>(program: &str, f: F) -> !
+where
+    F: FnOnce() -> Fut,
+    Fut: std::future::Future<Output = Result<()>>,
+{
+    let rt = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("{program}: error: cannot start the async runtime: {e}");
+            std::process::exit(1);
+        }
+    };
+    let code = match rt.block_on(f()) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("{program}: error: {e}");
+            e.exit_code()
+        }
+    };
+    // the DDS participant's threads are joined when the context drops; leave promptly
+    drop(rt);
+    std::process::exit(code)
+}
+
+/// Waits for SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    match (
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::terminate()),
+    ) {
+        (Ok(mut i), Ok(mut t)) => {
+            tokio::select! {
+                _ = i.recv() => {},
+                _ = t.recv() => {},
+            }
+        }
+        _ => std::future::pending::<()>().await,
+    }
+}

@@ -1,0 +1,166 @@
+//! A ROS 2 node of this project: name and namespace from `--ros-args -r`, settings declared as
+//! read-only parameters, a logger, and typed publishers/subscriptions on absolute topic names
+//! (remapped by `-r FROM:=TO`). The spinner (parameter services, graph bookkeeping) runs as a
+//! tokio task.
+
+use std::sync::Arc;
+
+use formation_msgs::RosMessage;
+use futures::StreamExt;
+use ros2_client::{
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
+    Subscription,
+};
+
+use crate::error::{Error, Result};
+use crate::logging::{self, Logger};
+use crate::params::ParamValue;
+use crate::ros_args::RosArgs;
+use crate::settings::Settings;
+use crate::topics;
+
+/// Namespace and name of a node whose own name is `default_name`, after `-r __ns:=` and
+/// `-r __node:=`.
+pub fn identity(ros: &RosArgs, default_name: &str) -> (String, String) {
+    let ns = ros.namespace(default_name);
+    let name = ros
+        .node_name(default_name)
+        .unwrap_or_else(|| default_name.to_string());
+    (ns, name)
+}
+
+/// Fully qualified name of `name` in `namespace`.
+pub fn fqn(namespace: &str, name: &str) -> String {
+    if namespace == "/" {
+        format!("/{name}")
+    } else {
+        format!("{namespace}/{name}")
+    }
+}
+
+/// A node with its logger.
+pub struct RosNode {
+    /// The ros2-client node.
+    pub node: Node,
+    /// Its logger (stderr + /rosout).
+    pub log: Arc<Logger>,
+    name: String,
+    namespace: String,
+    ros: RosArgs,
+}
+
+impl RosNode {
+    /// Creates node `name` in `namespace` on `ctx`, with every setting (and `extra`) declared as
+    /// a read-only parameter.
+    pub fn new(
+        ctx: &Context,
+        namespace: &str,
+        name: &str,
+        ros: &RosArgs,
+        settings: &Settings,
+        extra: &[(&str, ParamValue)],
+    ) -> Result<Self> {
+        let node_name = NodeName::new(namespace, name).map_err(|e| {
+            Error::usage(format!(
+                "node name `{name}` in namespace `{namespace}` is not a valid ROS 2 name: {e:?}"
+            ))
+        })?;
+        let options = settings.declare(NodeOptions::new().enable_rosout(ros.rosout_logs), extra);
+        let node = ctx
+            .new_node(node_name, options)
+            .map_err(|e| Error::dds(format!("creating node {}: {e:?}", fqn(namespace, name))))?;
+        let level = logging::level(ros.log_level.as_deref().unwrap_or("info"));
+        let log = Arc::new(Logger::new(
+            &logging::logger_name(namespace, name),
+            ros.rosout_logs.then(|| node.logging_handle()),
+            level,
+            ros.stdout_logs,
+        ));
+        Ok(RosNode {
+            node,
+            log,
+            name: name.to_string(),
+            namespace: namespace.to_string(),
+            ros: ros.clone(),
+        })
+    }
+
+    /// Fully qualified node name.
+    pub fn fqn(&self) -> String {
+        fqn(&self.namespace, &self.name)
+    }
+
+    /// The topic name after `-r` remapping.
+    pub fn resolve(&self, topic: &str) -> String {
+        self.ros.remap_topic(topic, &self.name, &self.namespace)
+    }
+
+    fn topic<T: RosMessage>(
+        &self,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> Result<ros2_client::dds::rustdds::Topic> {
+        let resolved = self.resolve(topic);
+        let (ns, base) = topics::split(&resolved);
+        let name = Name::new(&ns, &base)
+            .map_err(|e| Error::usage(format!("topic name `{resolved}`: {e:?}")))?;
+        self.node
+            .create_topic(&name, MessageTypeName::new(T::PACKAGE, T::NAME), qos)
+            .map_err(|e| Error::dds(format!("topic {resolved}: {e:?}")))
+    }
+
+    /// A publisher of `T` on `topic` with `qos`.
+    pub fn publisher<T: RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+    ) -> Result<Publisher<T>> {
+        let t = self.topic::<T>(topic, &qos)?;
+        self.node
+            .create_publisher(&t, Some(qos))
+            .map_err(|e| Error::dds(format!("publisher on {topic}: {e:?}")))
+    }
+
+    /// A subscription to `T` on `topic` with `qos`.
+    pub fn subscription<T: RosMessage + 'static>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+    ) -> Result<Subscription<T>> {
+        let t = self.topic::<T>(topic, &qos)?;
+        self.node
+            .create_subscription(&t, Some(qos))
+            .map_err(|e| Error::dds(format!("subscription to {topic}: {e:?}")))
+    }
+
+    /// Starts the spinner (parameter services) as a tokio task.
+    pub fn spawn_spinner(&mut self) -> Result<()> {
+        let spinner = self
+            .node
+            .spinner()
+            .map_err(|e| Error::dds(format!("spinner of {}: {e:?}", self.fqn())))?;
+        tokio::spawn(spinner.spin());
+        Ok(())
+    }
+}
+
+/// Forwards every sample of `sub` into `tx` as `wrap(Ok(msg))`, and every sample that could
+/// not be read (malformed CDR) as `wrap(Err(reason))`, from a tokio task that owns `sub`. Ends
+/// when the receiver is dropped.
+pub fn forward<T, E, F>(sub: Subscription<T>, tx: tokio::sync::mpsc::UnboundedSender<E>, wrap: F)
+where
+    T: RosMessage + Send + Sync + 'static,
+    E: Send + 'static,
+    F: Fn(std::result::Result<T, String>) -> E + Send + 'static,
+{
+    tokio::spawn(async move {
+        let stream = sub.async_stream();
+        futures::pin_mut!(stream);
+        while let Some(r) = stream.next().await {
+            let item = wrap(r.map(|(m, _info)| m).map_err(|e| e.to_string()));
+            if tx.send(item).is_err() {
+                break;
+            }
+        }
+    });
+}

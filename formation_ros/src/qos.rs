@@ -1,0 +1,65 @@
+//! The QoS of every topic, set explicitly on both ends (ros2-client's own defaults are depth 1
+//! and best effort for readers, not ROS 2's). A reader never requests more than the writer
+//! offers, so both sides use the same profile. README.md ("QoS") explains each choice.
+
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::QosProfile;
+
+/// Lockstep data (`relative_position`, `cmd_accel`, `/formation/steering`,
+/// `/formation/steering_point` without `--realtime`): reliable, transient local, keep last 16.
+/// Reliable because one lost sample stalls the lockstep; transient local so that a node that
+/// matches late (discovery takes ~0.1-1 s) still receives the samples of the current step,
+/// which removes the start-up race without a handshake; at most one sample per topic is in
+/// flight per step, so 16 is ample.
+pub const LOCKSTEP: QosProfile = QosProfile::publisher_default()
+    .reliability(Reliability::Reliable {
+        when_full: WhenFull::Wait(std::time::Duration::from_millis(100)),
+    })
+    .durability(Durability::TransientLocal)
+    .history(History::KeepLast { depth: 16 });
+
+/// Real-time sensor data (`relative_position`, `/formation/steering_point` with `--realtime`):
+/// ROS 2's `sensor_data` profile (best effort, volatile, keep last 5): a late sample is worth
+/// less than the next one, and a lost one is detected and counted by the agent.
+pub const REALTIME_SENSOR: QosProfile = QosProfile::subscription_default()
+    .reliability(Reliability::BestEffort)
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 5 });
+
+/// Real-time commands (`cmd_accel`, `/formation/steering` with `--realtime`): reliable,
+/// volatile, keep last 5: commands are few and each one matters, but an old one is never
+/// replayed to a late joiner.
+pub const REALTIME_COMMAND: QosProfile = QosProfile::publisher_default()
+    .reliability(Reliability::Reliable {
+        when_full: WhenFull::Wait(std::time::Duration::from_millis(10)),
+    })
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 5 });
+
+/// Viewer topics (`/agent_<i>/odom`, `/formation/markers`): ROS 2's default profile
+/// (reliable, volatile, keep last 10), which is what `ros2 topic echo` and RViz request.
+pub const VIEWER: QosProfile = QosProfile::publisher_default()
+    .reliability(Reliability::Reliable {
+        when_full: WhenFull::Wait(std::time::Duration::from_millis(10)),
+    })
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 10 });
+
+/// `/clock`: rclcpp's `ClockQoS` (best effort, volatile, keep last 1).
+pub const CLOCK: QosProfile = QosProfile::subscription_default()
+    .reliability(Reliability::BestEffort)
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 1 });
+
+/// The operator topic `/formation/pilot/cmd`: ROS 2's default profile, so `ros2 topic pub`
+/// (reliable by default) matches it.
+pub const OPERATOR: QosProfile = VIEWER;
+
+/// The lockstep or real-time profile of a data topic.
+pub fn data(realtime: bool, sensor: bool) -> QosProfile {
+    match (realtime, sensor) {
+        (false, _) => LOCKSTEP,
+        (true, true) => REALTIME_SENSOR,
+        (true, false) => REALTIME_COMMAND,
+    }
+}

@@ -1,0 +1,166 @@
+#!/usr/bin/env bash
+# Starts plant_sim, pilot_node and the agents of one formation run, waits for the run to end,
+# stops everything it started, and leaves in the output directory:
+#   logs/<node>.log    one log per process (stderr + stdout)
+#   trajectory.csv     every step (t,agent,p...,v...,u...), written by plant_sim
+#   summary.json       final formation error, steering point, steps per second, counters
+#
+#   launch_scripts/run_formation.sh [--config C] [--gains G] [--scenario S] [--duration T]
+#       [--agents-per-process K] [--out DIR] [--realtime] [--network] [--bin-dir DIR]
+#       [--plant-args "..."] [--pilot-args "..."] [--agent-args "..."]
+#
+# Defaults: the paper's case (config/paper_case.yaml, config/gains_paper.yaml, scenario sim2),
+# lockstep, one process per agent, out/<scenario>. Unless the caller set
+# ROS_AUTOMATIC_DISCOVERY_RANGE or ROS_LOCALHOST_ONLY, DDS is restricted to the loopback
+# interface (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); --network opts into the real network.
+# ROS_DOMAIN_ID is passed through. Exit status 0 when plant_sim completed the run; 1 when a node
+# failed (named in the message); 130 on Ctrl-C. Everything started is stopped in every case.
+set -uo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+CONFIG="$ROOT/config/paper_case.yaml"
+GAINS="$ROOT/config/gains_paper.yaml"
+SCENARIO=sim2
+DURATION=""
+K=1
+OUT=""
+REALTIME=0
+NETWORK=0
+BIN="${FORMATION_BIN_DIR:-$ROOT/target/release}"
+PLANT_ARGS=""
+PILOT_ARGS=""
+AGENT_ARGS=""
+
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+die() { echo "run_formation: $*" >&2; exit 2; }
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --config) CONFIG="${2:?--config needs a file}"; shift 2 ;;
+        --gains) GAINS="${2:?--gains needs a file}"; shift 2 ;;
+        --scenario) SCENARIO="${2:?--scenario needs a name}"; shift 2 ;;
+        --duration) DURATION="${2:?--duration needs seconds}"; shift 2 ;;
+        --agents-per-process) K="${2:?--agents-per-process needs a number}"; shift 2 ;;
+        --out) OUT="${2:?--out needs a directory}"; shift 2 ;;
+        --realtime) REALTIME=1; shift ;;
+        --network) NETWORK=1; shift ;;
+        --bin-dir) BIN="${2:?--bin-dir needs a directory}"; shift 2 ;;
+        --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
+        --pilot-args) PILOT_ARGS="${2?}"; shift 2 ;;
+        --agent-args) AGENT_ARGS="${2?}"; shift 2 ;;
+        -h|--help) usage; exit 0 ;;
+        *) die "unknown argument \`$1\` (see --help)" ;;
+    esac
+done
+[[ "$K" =~ ^[1-9][0-9]*$ ]] || die "--agents-per-process must be a positive integer, got \`$K\`"
+[ -f "$CONFIG" ] || die "formation file \`$CONFIG\` not found"
+[ -f "$GAINS" ] || die "gains file \`$GAINS\` not found"
+for b in plant_sim pilot_node agent_node; do
+    if [ ! -x "$BIN/$b" ] && [ -z "${FORMATION_BIN_DIR:-}" ] && command -v cargo >/dev/null; then
+        echo "run_formation: building the nodes (cargo build --release)" >&2
+        (cd "$ROOT" && OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim) \
+            || die "building the nodes failed"
+    fi
+    [ -x "$BIN/$b" ] || die "$BIN/$b not found: build with \`cargo build --release -p agent_node -p pilot_node -p plant_sim\`"
+done
+OUT="${OUT:-$ROOT/out/$SCENARIO}"
+mkdir -p "$OUT/logs" || die "cannot create $OUT/logs"
+rm -f "$OUT/trajectory.csv" "$OUT/summary.json" "$OUT"/logs/*.log
+
+if [ "$NETWORK" = 0 ] && [ -z "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" ] && [ -z "${ROS_LOCALHOST_ONLY:-}" ]; then
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+fi
+
+# number of agents: rows of `weights:` in the formation file
+N=$(awk '/^weights:/{w=1;next} w&&/^[[:space:]]*-/{n++;next} w&&/^[^[:space:]#]/{exit} END{print n+0}' "$CONFIG")
+[ "$N" -gt 0 ] || die "cannot count the agents of $CONFIG (no \`weights:\` rows)"
+NPROC=$(( (N + K - 1) / K ))
+if [ "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" = LOCALHOST ] || [ "${ROS_LOCALHOST_ONLY:-}" = 1 ]; then
+    if ! ip link show lo 2>/dev/null | grep -q MULTICAST && [ $((NPROC + 2)) -gt 12 ]; then
+        die "$((NPROC + 2)) DDS participants, but loopback-only discovery without multicast on lo finds at most 12 per host: use --agents-per-process $(( (N + 9) / 10 )) or more"
+    fi
+fi
+
+common=(--config "$CONFIG")
+mode=()
+[ "$REALTIME" = 1 ] && mode=(--realtime)
+declare -A NAME=()
+PIDS=()
+
+start() { # name, command...
+    local name="$1"; shift
+    "$@" >"$OUT/logs/$name.log" 2>&1 &
+    local pid=$!
+    NAME[$pid]="$name"
+    PIDS+=("$pid")
+}
+
+stop_all() { # signal everything still running, then wait (SIGKILL after 5 s)
+    local pid
+    for pid in "${PIDS[@]}"; do kill -TERM "$pid" 2>/dev/null; done
+    local deadline=$((SECONDS + 5))
+    for pid in "${PIDS[@]}"; do
+        while kill -0 "$pid" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.05; done
+        if kill -0 "$pid" 2>/dev/null; then
+            echo "run_formation: ${NAME[$pid]} did not stop, killing it" >&2
+            kill -KILL "$pid" 2>/dev/null
+        fi
+        wait "$pid" 2>/dev/null
+    done
+}
+
+on_signal() {
+    echo "run_formation: interrupted, stopping every node" >&2
+    trap - INT TERM
+    stop_all
+    exit 130
+}
+trap on_signal INT TERM
+
+# agents, K per process
+a=1
+while [ $a -le "$N" ]; do
+    b=$(( a + K - 1 )); [ $b -gt "$N" ] && b=$N
+    if [ $a -eq $b ]; then sel=(--agent "$a"); name="agent_$a"; else sel=(--agents "$a..$b"); name="agents_$a-$b"; fi
+    # shellcheck disable=SC2086
+    start "$name" "$BIN/agent_node" "${common[@]}" --gains "$GAINS" "${sel[@]}" "${mode[@]}" $AGENT_ARGS
+    a=$(( b + 1 ))
+done
+# shellcheck disable=SC2086
+start pilot "$BIN/pilot_node" "${common[@]}" --scenario "$SCENARIO" "${mode[@]}" $PILOT_ARGS
+plant_extra=(--out "$OUT")
+[ -n "$DURATION" ] && plant_extra+=(--duration "$DURATION")
+# shellcheck disable=SC2086
+start plant_sim "$BIN/plant_sim" "${common[@]}" --scenario "$SCENARIO" "${plant_extra[@]}" "${mode[@]}" $PLANT_ARGS
+PLANT=$!
+echo "run_formation: scenario $SCENARIO, $N agents in $NPROC agent process(es), ${ROS_AUTOMATIC_DISCOVERY_RANGE:+discovery $ROS_AUTOMATIC_DISCOVERY_RANGE, }domain ${ROS_DOMAIN_ID:-0}, logs in $OUT/logs" >&2
+
+status=0
+while :; do
+    wait -n -p done_pid "${PIDS[@]}"
+    rc=$?
+    [ -z "${done_pid:-}" ] && continue
+    # forget the finished process
+    left=(); for p in "${PIDS[@]}"; do [ "$p" != "$done_pid" ] && left+=("$p"); done
+    if [ "$done_pid" = "$PLANT" ]; then
+        PIDS=("${left[@]}")
+        if [ $rc -ne 0 ]; then
+            echo "run_formation: plant_sim failed (exit status $rc); its log: $OUT/logs/plant_sim.log" >&2
+            tail -n 5 "$OUT/logs/plant_sim.log" >&2
+            status=1
+        fi
+        break
+    fi
+    echo "run_formation: node ${NAME[$done_pid]} exited (status $rc) before the run ended; its log: $OUT/logs/${NAME[$done_pid]}.log" >&2
+    tail -n 5 "$OUT/logs/${NAME[$done_pid]}.log" >&2
+    PIDS=("${left[@]}")
+    status=1
+    break
+done
+trap - INT TERM
+stop_all
+# the agents and the pilot must have stopped cleanly too
+if [ $status -eq 0 ]; then
+    echo "run_formation: done; $OUT/trajectory.csv, $OUT/summary.json" >&2
+    cat "$OUT/summary.json"
+fi
+exit $status

@@ -1,0 +1,219 @@
+//! `graph_probe SECONDS NODE [PARAM...]`: what `ros2 node list` and `ros2 param list/get/set`
+//! would show, from a ros2-client node: the fully qualified names of the nodes announced on
+//! `ros_discovery_info` and the logger names seen on `/rosout` during SECONDS, then NODE's
+//! parameter names (list_parameters), the values of PARAM... (get_parameters), and the answer
+//! to setting the first PARAM to a new string (set_parameters). Prints one JSON object. With
+//! `FORMATION_PROBE_EXPECT=/a,/b` it stops collecting as soon as those nodes (and loggers of
+//! their base names) were all seen. The e2e tests run it inside the private network namespace
+//! only (it opens DDS with the environment's discovery settings).
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Duration;
+
+use formation_ros::context::{create_context, DdsEnv};
+use futures::StreamExt;
+use ros2_client::builtin_topics::ros_discovery;
+use ros2_client::dds::rustdds::{serialization::CDRDeserializerAdapter, TopicKind};
+use ros2_client::entities_info::ParticipantEntitiesInfo;
+use ros2_client::parameters::raw;
+use ros2_client::qos::History;
+use ros2_client::rcl_interfaces::{
+    GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
+    SetParametersRequest, SetParametersResponse,
+};
+use ros2_client::{Name, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
+
+fn value_text(v: &raw::ParameterValue) -> String {
+    match v.ptype {
+        1 => v.boolean_value.to_string(),
+        2 => v.int_value.to_string(),
+        3 => format!("{:?}", v.double_value),
+        4 => v.string_value.clone(),
+        t => format!("<type {t}>"),
+    }
+}
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let secs: f64 = args.first().and_then(|s| s.parse().ok()).expect("SECONDS");
+    let target = args.get(1).expect("NODE").clone();
+    let params: Vec<String> = args[2..].to_vec();
+    let expect: Vec<String> = std::env::var("FORMATION_PROBE_EXPECT")
+        .map(|s| s.split(',').map(|x| x.to_string()).collect())
+        .unwrap_or_default();
+    let env = DdsEnv::from_env().expect("environment");
+    let ctx = create_context(&env).expect("context");
+    let mut node = ctx
+        .new_node(
+            NodeName::new("/", "graph_probe").unwrap(),
+            NodeOptions::new()
+                .start_parameter_services(false)
+                .read_rosout(true),
+        )
+        .expect("node");
+    let q = QosProfile::publisher_default().history(History::KeepLast { depth: 1 });
+    let name = |s: &str| Name::new(&target, s).unwrap();
+    let list = node
+        .create_client::<ListParametersRequest, ListParametersResponse>(
+            ServiceMapping::Enhanced,
+            &name("list_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "ListParameters"),
+            q.clone(),
+            q.clone(),
+        )
+        .expect("client");
+    let get = node
+        .create_client::<GetParametersRequest, GetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &name("get_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            q.clone(),
+            q.clone(),
+        )
+        .expect("client");
+    let set = node
+        .create_client::<SetParametersRequest, SetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &name("set_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
+            q.clone(),
+            q,
+        )
+        .expect("client");
+    tokio::spawn(node.spinner().expect("spinner").spin());
+
+    // ros_discovery_info: transient local, one sample per participant listing all its nodes
+    let dp = ctx.domain_participant();
+    let topic = dp
+        .create_topic(
+            ros_discovery::TOPIC_NAME.to_string(),
+            ros_discovery::TYPE_NAME.to_string(),
+            &ros_discovery::QOS_PUB,
+            TopicKind::NoKey,
+        )
+        .expect("ros_discovery_info topic");
+    let reader = dp
+        .create_subscriber(&ros_discovery::QOS_PUB)
+        .expect("subscriber")
+        .create_simple_datareader_no_key::<
+            ParticipantEntitiesInfo,
+            CDRDeserializerAdapter<ParticipantEntitiesInfo>,
+        >(&topic, Some(ros_discovery::QOS_PUB.clone()))
+        .expect("reader");
+    let participants: RefCell<BTreeMap<String, Vec<String>>> = RefCell::new(BTreeMap::new());
+    let loggers: RefCell<BTreeSet<String>> = RefCell::new(BTreeSet::new());
+    let node_names =
+        || -> BTreeSet<String> { participants.borrow().values().flatten().cloned().collect() };
+    let all_seen = || {
+        let nodes = node_names();
+        !expect.is_empty()
+            && expect
+                .iter()
+                .all(|e| nodes.contains(e) && loggers.borrow().contains(e.trim_start_matches('/')))
+    };
+    {
+        let collect = async {
+            let mut s = Box::pin(reader.as_async_stream());
+            while let Some(r) = s.next().await {
+                if let Ok(dcc) = r {
+                    let p = dcc.into_value();
+                    let names = p.nodes().iter().map(|n| n.fully_qualified_name()).collect();
+                    participants
+                        .borrow_mut()
+                        .insert(format!("{:?}", p.gid()), names);
+                    if all_seen() {
+                        return;
+                    }
+                }
+            }
+            std::future::pending::<()>().await
+        };
+        let rosout = async {
+            if let Some(sub) = node.rosout_subscription() {
+                let mut s = Box::pin(sub.async_stream());
+                while let Some(r) = s.next().await {
+                    if let Ok((log, _)) = r {
+                        loggers.borrow_mut().insert(log.name);
+                        if all_seen() {
+                            return;
+                        }
+                    }
+                }
+            }
+            std::future::pending::<()>().await
+        };
+        let both = futures::future::select(Box::pin(collect), Box::pin(rosout));
+        let _ = tokio::time::timeout(Duration::from_secs_f64(secs), both).await;
+    }
+    let nodes = node_names();
+
+    let timeout = Duration::from_secs(10);
+    let _ = tokio::time::timeout(timeout, list.wait_for_service(&node)).await;
+    let names = tokio::time::timeout(
+        timeout,
+        list.async_call_service(ListParametersRequest {
+            prefixes: vec![],
+            depth: 0,
+        }),
+    )
+    .await
+    .ok()
+    .and_then(|r| r.ok())
+    .map(|r| r.result.names)
+    .unwrap_or_default();
+    let _ = tokio::time::timeout(timeout, get.wait_for_service(&node)).await;
+    let values = tokio::time::timeout(
+        timeout,
+        get.async_call_service(GetParametersRequest {
+            names: params.clone(),
+        }),
+    )
+    .await
+    .ok()
+    .and_then(|r| r.ok())
+    .map(|r| r.values.iter().map(value_text).collect::<Vec<_>>())
+    .unwrap_or_default();
+    let mut set_result = serde_json::Value::Null;
+    if let Some(first) = params.first() {
+        let _ = tokio::time::timeout(timeout, set.wait_for_service(&node)).await;
+        let value = raw::ParameterValue {
+            ptype: 4,
+            boolean_value: false,
+            int_value: 0,
+            double_value: 0.0,
+            string_value: "changed".into(),
+            byte_array: vec![],
+            bool_array: vec![],
+            int_array: vec![],
+            double_array: vec![],
+            string_array: vec![],
+        };
+        let req = SetParametersRequest {
+            parameter: vec![raw::Parameter {
+                name: first.clone(),
+                value,
+            }],
+        };
+        if let Ok(Ok(r)) = tokio::time::timeout(timeout, set.async_call_service(req)).await {
+            if let Some(res) = r.results.first() {
+                set_result =
+                    serde_json::json!({"successful": res.successful, "reason": res.reason});
+            }
+        }
+    }
+    let out = serde_json::json!({
+        "nodes": nodes.into_iter().collect::<Vec<_>>(),
+        "parameters": names,
+        "rosout_loggers": loggers.take().into_iter().collect::<Vec<_>>(),
+        "values": params
+            .iter()
+            .zip(values)
+            .map(|(k, v)| (k.clone(), serde_json::Value::from(v)))
+            .collect::<serde_json::Map<_, _>>(),
+        "set": set_result,
+    });
+    println!("{out}");
+    drop(node);
+}

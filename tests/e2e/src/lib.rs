@@ -1,0 +1,231 @@
+//! Helpers of the end-to-end tests: build the node binaries, run the launch script or a node
+//! inside a private network namespace (`tests/e2e/run.sh --netns`, so no DDS packet can leave
+//! the namespace's loopback), read the outputs, and compute the in-process reference with
+//! `formation_core::sim::simulate`.
+
+#![deny(missing_docs)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+use std::time::Instant;
+
+use formation_core::{Formation, Gains};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("workspace root")
+}
+
+/// Builds the three node binaries once per test process (release profile), and returns their
+/// directory.
+pub fn bins() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let st = Command::new(cargo)
+            .current_dir(root())
+            .env("OPENBLAS_NUM_THREADS", "1")
+            .args([
+                "build",
+                "--release",
+                "-q",
+                "-p",
+                "agent_node",
+                "-p",
+                "pilot_node",
+                "-p",
+                "plant_sim",
+            ])
+            .status()
+            .expect("cargo build");
+        assert!(st.success(), "building the node binaries failed");
+        std::env::var("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|_| root().join("target"))
+            .join("release")
+    })
+}
+
+/// A fresh output directory under `target/e2e/<name>`.
+pub fn out_dir(name: &str) -> PathBuf {
+    let d = root().join("target/e2e").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create out dir");
+    d
+}
+
+/// Runs `cmd` (program and arguments) inside a private network namespace, from the workspace
+/// root, with the node binaries' directory in `FORMATION_BIN_DIR`.
+pub fn in_netns(cmd: &[&str]) -> Output {
+    let mut c = Command::new(root().join("tests/e2e/run.sh"));
+    c.current_dir(root())
+        .env("FORMATION_BIN_DIR", bins())
+        .env_remove("ROS_DOMAIN_ID")
+        .arg("--netns")
+        .args(cmd);
+    c.output().expect("run tests/e2e/run.sh --netns")
+}
+
+/// The result of one launch-script run.
+pub struct Run {
+    /// Its output directory.
+    pub dir: PathBuf,
+    /// Exit status and output of the launch script.
+    pub output: Output,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+impl Run {
+    /// The launch script's stderr.
+    pub fn stderr(&self) -> String {
+        String::from_utf8_lossy(&self.output.stderr).into_owned()
+    }
+
+    /// `summary.json`.
+    pub fn summary(&self) -> serde_json::Value {
+        let text = std::fs::read_to_string(self.dir.join("summary.json")).unwrap_or_else(|e| {
+            panic!(
+                "{}: no summary.json ({e}); stderr:\n{}",
+                self.dir.display(),
+                self.stderr()
+            )
+        });
+        serde_json::from_str(&text).expect("summary.json is JSON")
+    }
+
+    /// `trajectory.csv` as text.
+    pub fn csv(&self) -> String {
+        std::fs::read_to_string(self.dir.join("trajectory.csv")).expect("trajectory.csv")
+    }
+
+    /// The text of a node's log (`logs/<name>.log`).
+    pub fn log(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.join("logs").join(format!("{name}.log")))
+            .unwrap_or_default()
+    }
+
+    /// Panics with the logs unless the launch script succeeded.
+    pub fn assert_ok(&self) {
+        if !self.output.status.success() {
+            let mut logs = String::new();
+            if let Ok(rd) = std::fs::read_dir(self.dir.join("logs")) {
+                for e in rd.flatten() {
+                    let t = std::fs::read_to_string(e.path()).unwrap_or_default();
+                    let tail: Vec<&str> = t.lines().rev().take(15).collect();
+                    logs.push_str(&format!(
+                        "--- {}\n{}\n",
+                        e.path().display(),
+                        tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+                    ));
+                }
+            }
+            panic!(
+                "launch script failed ({}):\n{}\n{logs}",
+                self.output.status,
+                self.stderr()
+            );
+        }
+    }
+}
+
+/// Runs `launch_scripts/run_formation.sh` with `args` (plus `--out`) in a private network
+/// namespace.
+pub fn launch(name: &str, args: &[&str]) -> Run {
+    let dir = out_dir(name);
+    let script = root().join("launch_scripts/run_formation.sh");
+    let mut cmd: Vec<&str> = vec![script.to_str().unwrap()];
+    cmd.extend_from_slice(args);
+    let d = dir.to_str().unwrap().to_string();
+    cmd.extend_from_slice(&["--out", &d]);
+    let t = Instant::now();
+    let output = in_netns(&cmd);
+    let seconds = t.elapsed().as_secs_f64();
+    eprintln!("e2e {name}: launch script took {seconds:.1} s");
+    Run {
+        dir,
+        output,
+        seconds,
+    }
+}
+
+/// The paper's formation and gains.
+pub fn paper() -> (Formation, Gains) {
+    let r = root();
+    let f = Formation::from_yaml_str(
+        &std::fs::read_to_string(r.join("config/paper_case.yaml")).unwrap(),
+        "config/paper_case.yaml",
+    )
+    .unwrap();
+    let g = Gains::from_yaml_str(
+        &std::fs::read_to_string(r.join("config/gains_paper.yaml")).unwrap(),
+        "config/gains_paper.yaml",
+    )
+    .unwrap();
+    (f, g)
+}
+
+/// `formation_core::sim::simulate` of a paper scenario, as `trajectory_csv` text.
+pub fn reference_csv(scenario: &str) -> String {
+    let (f, g) = paper();
+    let sc = f.scenario(scenario).unwrap().clone();
+    let r = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    formation_core::sim::trajectory_csv(&r)
+}
+
+/// Parses CSV text into its header and numeric rows.
+pub fn parse_csv(text: &str) -> (String, Vec<Vec<f64>>) {
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default().to_string();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.parse::<f64>().expect("number"))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// The largest absolute difference between two CSVs of the same shape (panics otherwise).
+pub fn max_difference(a: &str, b: &str) -> f64 {
+    let (ha, ra) = parse_csv(a);
+    let (hb, rb) = parse_csv(b);
+    assert_eq!(ha, hb, "headers differ");
+    assert_eq!(ra.len(), rb.len(), "row counts differ");
+    let mut worst = 0.0f64;
+    for (x, y) in ra.iter().zip(&rb) {
+        assert_eq!(x.len(), y.len());
+        for (p, q) in x.iter().zip(y) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    worst
+}
+
+/// Positions of every agent in the last record of a trajectory CSV (`dof` axes).
+pub fn final_positions(text: &str, dof: usize) -> Vec<Vec<f64>> {
+    let (_, rows) = parse_csv(text);
+    let t_last = rows.last().expect("rows")[0];
+    rows.iter()
+        .filter(|r| r[0] == t_last)
+        .map(|r| r[2..2 + dof].to_vec())
+        .collect()
+}
+
+/// Runs one node binary with `args` in a private network namespace; returns (exit code,
+/// stderr).
+pub fn node(bin: &str, args: &[&str]) -> (i32, String) {
+    let path = bins().join(bin);
+    let mut cmd: Vec<&str> = vec![path.to_str().unwrap()];
+    cmd.extend_from_slice(args);
+    let o = in_netns(&cmd);
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
