@@ -343,10 +343,22 @@ fn an_unreachable_specification_states_the_best_region_and_fails() {
     let cfg = d.join("c.yaml");
     std::fs::write(&cfg, text).unwrap();
     let g = d.join("g.yaml");
-    let out = synth_tool(&["synth", "--config", cfg.to_str().unwrap(), "--out", g.to_str().unwrap(), "--quiet"]);
+    let out = synth_tool(&[
+        "synth",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        g.to_str().unwrap(),
+        "--quiet",
+    ]);
     assert!(!out.status.success());
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(e.contains("specification not met") && e.contains("best region reached") && e.contains("target 20"), "{e}");
+    assert!(
+        e.contains("specification not met")
+            && e.contains("best region reached")
+            && e.contains("target 20"),
+        "{e}"
+    );
     // the best gains reached are still written, and they are certified for the region stated
     let written = std::fs::read_to_string(&g).unwrap();
     assert!(written.contains("certified: true"), "{written}");
