@@ -26,3 +26,16 @@ $tool synth --config config/paper_case.yaml --out "$out/gains_refined.yaml" --re
   --report "$out/refined" --json "$out/refined/run.json" --quiet
 echo
 echo "gains: $out/gains_synth.yaml, $out/gains_refined.yaml; reports: $out/synthesis/report.md, $out/refined/report.md"
+echo
+echo "== the paper's Simulation 2 over DDS with the synthesised gains (plant_sim, pilot, 4 agents)"
+cargo build --release -q -p agent_node -p pilot_node -p plant_sim
+run=(launch_scripts/run_formation.sh --scenario sim2 --gains "$out/gains_synth.yaml" --out "$out/sim2")
+if [ "$(id -u)" = 0 ] && command -v unshare >/dev/null; then
+  # a private network namespace: no DDS packet can leave this machine
+  tests/e2e/run.sh --netns "${run[@]}"
+else
+  # not root: the launch script restricts every participant to loopback
+  "${run[@]}"
+fi
+echo "trajectory and summary: $out/sim2/trajectory.csv, $out/sim2/summary.json"
+cat "$out/sim2/summary.json"

@@ -13,7 +13,10 @@ cargo fmt --all --check
 echo "== cargo clippy (all targets, -D warnings)"
 cargo clippy --release --workspace --all-targets -q -- -D warnings
 
-echo "== cargo test (release)"
+echo "== node binaries for the DDS end-to-end tests (the e2e tests run them)"
+cargo build --release -q -p agent_node -p pilot_node -p plant_sim
+
+echo "== cargo test (release): unit, property, integration, end-to-end over DDS in a private netns"
 cargo test --release --workspace 2>&1 | tee target/cargo-test.log
 # the log's summary lines: fail if any test binary reported failures (tee hides the status)
 if grep -q "^test result: FAILED" target/cargo-test.log; then exit 1; fi
