@@ -565,3 +565,41 @@ fn realtime_stale_inputs_are_detected_and_counted() {
         t.elapsed().as_secs_f64()
     );
 }
+
+/// The 3-DOF formation of `config/formation_3d.yaml` (tetrahedron, the paper's SISO gains on
+/// every axis) tumbling about changing axes over DDS: equal to the in-process simulation, and
+/// the shape is kept.
+#[test]
+fn three_dof_tumble_over_dds_equals_in_process_simulation() {
+    let t = Instant::now();
+    let r = launch(
+        "tumble_3d",
+        &[
+            "--config",
+            "config/formation_3d.yaml",
+            "--scenario",
+            "tumble",
+            "--agents-per-process",
+            "4",
+        ],
+    );
+    r.assert_ok();
+    let root = formation_e2e::root();
+    let f = formation_core::Formation::from_yaml_str(
+        &std::fs::read_to_string(root.join("config/formation_3d.yaml")).unwrap(),
+        "config/formation_3d.yaml",
+    )
+    .unwrap();
+    let (_, g) = paper();
+    let sc = f.scenario("tumble").unwrap().clone();
+    let sim = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let reference = formation_core::sim::trajectory_csv(&sim);
+    let csv = r.csv();
+    assert!(csv.starts_with("t,agent,px,py,pz,"), "3-DOF columns");
+    let diff = max_difference(&csv, &reference);
+    let err = r.summary()["final_formation_error"].as_f64().unwrap();
+    eprintln!("e2e tumble_3d: max |DDS - in-process| = {diff:e}, final formation error {err:e} m");
+    assert!(diff < 1e-9, "largest difference {diff}");
+    assert!(err < 1e-3, "final formation error {err}");
+    eprintln!("e2e test tumble_3d: {:.1} s", t.elapsed().as_secs_f64());
+}
