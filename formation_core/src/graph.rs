@@ -230,9 +230,19 @@ pub fn left_null_vector(l: &DMatrix<f64>) -> Result<DVector<f64>> {
             "the Laplacian's zero eigenvalue is not simple (Assumption 1 fails)",
         ));
     }
-    let g = svd
+    let mut g = svd
         .solve(&b, 1e-14)
         .map_err(|e| CoreError::numerical("gamma", e))?;
+    // The least-squares solve meets `gamma 1 = 1` only to the conditioning of the system
+    // (1e-12 was seen on a 3-agent graph); gamma is defined up to scale, so normalise exactly.
+    let sum = g.sum();
+    if !(sum.is_finite() && sum.abs() > f64::EPSILON) {
+        return Err(CoreError::numerical(
+            "gamma",
+            format!("left null vector sums to {sum:e}"),
+        ));
+    }
+    g /= sum;
     let res = (l.transpose() * &g).norm();
     if res > 1e-9 * (1.0 + l.norm()) {
         return Err(CoreError::numerical(
