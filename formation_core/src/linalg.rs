@@ -27,10 +27,7 @@ pub fn eigenvalues(m: &DMatrix<f64>) -> Result<Vec<C64>> {
             "matrix has non-finite entries",
         ));
     }
-    let schur =
-        nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000).ok_or_else(|| {
-            CoreError::numerical("eigenvalues", "real Schur iteration did not converge")
-        })?;
+    let schur = schur_with_retries(m, "real")?;
     let mut ev: Vec<C64> = schur.complex_eigenvalues().iter().copied().collect();
     sort_complex(&mut ev);
     Ok(ev)
@@ -48,14 +45,100 @@ pub fn eigenvalues_complex(m: &DMatrix<C64>) -> Result<Vec<C64>> {
     if m.nrows() == 0 {
         return Ok(Vec::new());
     }
-    let schur =
-        nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000).ok_or_else(|| {
-            CoreError::numerical("eigenvalues", "complex Schur iteration did not converge")
-        })?;
+    if m.iter().any(|x| !(x.re.is_finite() && x.im.is_finite())) {
+        return Err(CoreError::numerical(
+            "eigenvalues",
+            "matrix has non-finite entries",
+        ));
+    }
+    let schur = schur_with_retries(m, "complex")?;
     let (_, t) = schur.unpack();
     let mut ev: Vec<C64> = (0..t.nrows()).map(|i| t[(i, i)]).collect();
     sort_complex(&mut ev);
     Ok(ev)
+}
+
+/// nalgebra's Schur iteration deflates only when a subdiagonal entry falls below `eps` times
+/// its diagonal neighbours and has no exceptional shifts, so on some matrices (a proptest found
+/// a 4-agent chain graph) it cycles at `eps = f64::EPSILON`. The retries keep the spectrum:
+/// first the same matrix balanced by a diagonal similarity of powers of two (exact in floating
+/// point, LAPACK's `gebal`), then a deflation threshold of 8 and 64 ulp, which moves an
+/// eigenvalue by at most that relative amount of the matrix norm.
+fn schur_with_retries<T>(
+    m: &DMatrix<T>,
+    kind: &str,
+) -> Result<nalgebra::linalg::Schur<T, nalgebra::Dyn>>
+where
+    T: nalgebra::ComplexField<RealField = f64>,
+{
+    let balanced = balance(m);
+    let attempts: [(&DMatrix<T>, f64); 4] = [
+        (m, f64::EPSILON),
+        (&balanced, f64::EPSILON),
+        (&balanced, 8.0 * f64::EPSILON),
+        (&balanced, 64.0 * f64::EPSILON),
+    ];
+    let found = attempts
+        .into_iter()
+        .find_map(|(a, eps)| nalgebra::linalg::Schur::try_new(a.clone(), eps, 10_000));
+    found.ok_or_else(|| {
+        CoreError::numerical(
+            "eigenvalues",
+            format!("{kind} Schur iteration did not converge (balanced, up to 64 ulp)"),
+        )
+    })
+}
+
+/// Parlett-Reinsch balancing: `D^-1 M D` with `D` diagonal powers of two chosen so that each
+/// row and column have comparable 1-norms. Same eigenvalues, exactly.
+fn balance<T>(m: &DMatrix<T>) -> DMatrix<T>
+where
+    T: nalgebra::ComplexField<RealField = f64>,
+{
+    let n = m.nrows();
+    let mut a = m.clone();
+    let radix = 2.0_f64;
+    let mut converged = false;
+    let mut sweeps = 0;
+    while !converged && sweeps < 100 {
+        converged = true;
+        sweeps += 1;
+        for i in 0..n {
+            let mut c = 0.0;
+            let mut r = 0.0;
+            for j in 0..n {
+                if j != i {
+                    c += a[(j, i)].clone().abs();
+                    r += a[(i, j)].clone().abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            // f = 2^k with c f^2 within a factor radix of r
+            let mut cc = c;
+            while cc < r / radix {
+                cc *= radix * radix;
+                f *= radix;
+            }
+            while cc >= r * radix {
+                cc /= radix * radix;
+                f /= radix;
+            }
+            if (c * f + r / f) < 0.95 * s {
+                converged = false;
+                let fr = T::from_real(f);
+                let fi = T::from_real(1.0 / f);
+                for j in 0..n {
+                    a[(i, j)] = a[(i, j)].clone() * fi.clone();
+                    a[(j, i)] = a[(j, i)].clone() * fr.clone();
+                }
+            }
+        }
+    }
+    a
 }
 
 /// Sorts complex numbers by real part, then imaginary part (total order on finite values).
@@ -176,6 +259,17 @@ pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn balancing_keeps_the_spectrum_and_evens_the_norms() {
+        let m = DMatrix::from_row_slice(3, 3, &[1.0, 1e6, 0.0, 1e-6, 2.0, 1e5, 0.0, 1e-5, 3.0]);
+        let b = balance(&m);
+        let (ea, eb) = (eigenvalues(&m).unwrap(), eigenvalues(&b).unwrap());
+        for (a, b) in ea.iter().zip(eb.iter()) {
+            assert!((a - b).norm() < 1e-9 * (1.0 + a.norm()), "{a} vs {b}");
+        }
+        assert!(b.norm() < 1e-3 * m.norm(), "{} vs {}", b.norm(), m.norm());
+    }
 
     #[test]
     fn eigenvalues_of_rotation_generator() {
