@@ -1,0 +1,296 @@
+"""Verdicts of the Cyclone DDS interop test (tests/cyclone_interop/run.sh), from what
+cyclone_check.py decoded or sent and what plant_sim recorded (trajectory.csv, summary.json).
+
+  observed DIR   check 1: Cyclone saw and decoded every topic of a real-time run with pilot_node,
+                 and the decoded values are those the nodes computed
+  steered DIR    check 2: with Cyclone as the only pilot, the agents reached the shape around
+                 the target steering point
+
+Prints the figures, writes DIR/verdict.json, exits 1 on any failed check.
+"""
+
+import json
+import math
+import sys
+from collections import defaultdict
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from cyclone_check import formation_blocks, read_formation  # noqa: E402
+
+DT_NS = 10_000_000  # sample time of config/paper_case.yaml
+
+
+class Verdict:
+    def __init__(self, name):
+        self.name, self.passed, self.failures, self.figures = name, 0, [], {}
+
+    def check(self, ok, what):
+        print(f"  [{'ok' if ok else 'FAIL'}] {what}")
+        if ok:
+            self.passed += 1
+        else:
+            self.failures.append(what)
+
+    def figure(self, key, value):
+        self.figures[key] = value
+
+    def finish(self, path):
+        json.dump({"check": self.name, "ok": not self.failures, "passed": self.passed,
+                   "failures": self.failures, "figures": self.figures},
+                  open(path, "w"), indent=1)
+        print(f"cyclone interop {self.name}: "
+              f"{'passed' if not self.failures else f'{len(self.failures)} check(s) FAILED'}")
+        return 0 if not self.failures else 1
+
+
+def read_csv(path):
+    """trajectory.csv -> {(step, agent): (p, v, u)} (dof 2) and the number of steps."""
+    rows = {}
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+        assert header[:2] == ["t", "agent"], header
+        dof = (len(header) - 2) // 3
+        for line in f:
+            x = [float(a) for a in line.split(",")]
+            k = round(x[0] * 1e9 / DT_NS)
+            rows[(k, int(x[1]))] = (x[2:2 + dof], x[2 + dof:2 + 2 * dof],
+                                    x[2 + 2 * dof:2 + 3 * dof])
+    return rows, dof
+
+
+def gamma(edges, n):
+    """Left null vector of the weighted Laplacian with sum 1 (Theorem 1), by Gaussian
+    elimination on L^T gamma = 0 with the last equation replaced by sum(gamma) = 1."""
+    L = [[0.0] * n for _ in range(n)]
+    for (i, j), w in edges.items():
+        L[i - 1][j - 1] -= w
+        L[i - 1][i - 1] += w
+    A = [[L[r][c] for r in range(n)] + [0.0] for c in range(n)]  # rows of L^T
+    A[n - 1] = [1.0] * n + [1.0]
+    for c in range(n):
+        piv = max(range(c, n), key=lambda r: abs(A[r][c]))
+        A[c], A[piv] = A[piv], A[c]
+        for r in range(n):
+            if r != c and A[r][c] != 0.0:
+                m = A[r][c] / A[c][c]
+                A[r] = [a - m * b for a, b in zip(A[r], A[c])]
+    return [A[r][n] / A[r][r] for r in range(n)]
+
+
+def weights(config):
+    """alpha_ij of every edge (i, j)."""
+    rows = formation_blocks(config)["weights"]
+    return {(i, j): rows[i - 1][j - 1] for i, j in read_formation(config)[0]}
+
+
+def finite(*vs):
+    return all(math.isfinite(x) for v in vs for x in v)
+
+
+def observed(d, config):
+    v = Verdict("observed")
+    edges, shape = read_formation(config)
+    n = len(shape)
+    summary = json.load(open(f"{d}/cyclone_summary.json"))
+    plant = json.load(open(f"{d}/run/summary.json"))
+    rows, dof = read_csv(f"{d}/run/trajectory.csv")
+    steps = plant["steps"] + 1
+    samples = [json.loads(ln) for ln in open(f"{d}/cyclone_samples.jsonl")]
+    by_topic = defaultdict(list)
+    for s in samples:
+        by_topic[s["topic"]].append(s)
+    g = gamma(weights(config), n)
+
+    print(f"check 1: Cyclone DDS decodes a real-time run ({steps} steps of {plant['scenario']})")
+    reliable = ["/formation/steering"] + [f"/agent_{i}/{t}" for i in range(1, n + 1)
+                                          for t in ("cmd_accel", "odom")]
+    best_effort = ["/clock", "/formation/steering_point"] + [
+        f"/agent_{i}/relative_position/agent_{j}" for i, j in edges]
+    counts = {t: len(by_topic[t]) for t in reliable + best_effort}
+    v.figure("samples_per_topic", counts)
+    v.figure("samples_total", len(samples))
+    v.figure("steps", steps)
+    v.figure("matched_writers", summary["matched_writers"])
+    for t, c in counts.items():
+        print(f"    {t:40s} {c:5d} samples")
+    v.check(all(counts[t] >= 0.9 * steps for t in reliable),
+            f"every reliable topic (steering, cmd_accel, odom) delivered >= 90% of {steps} steps")
+    v.check(all(counts[t] >= 0.5 * steps for t in best_effort),
+            f"every best-effort topic (clock, steering_point, relative_position) delivered "
+            f">= 50% of {steps} steps")
+    expected_types = {
+        "/clock": "rosgraph_msgs::msg::dds_::Clock_",
+        "/formation/steering": "formation_msgs::msg::dds_::SteeringCommand_",
+        "/formation/steering_point": "nav_msgs::msg::dds_::Odometry_",
+    }
+    for i in range(1, n + 1):
+        expected_types[f"/agent_{i}/cmd_accel"] = "geometry_msgs::msg::dds_::AccelStamped_"
+        expected_types[f"/agent_{i}/odom"] = "nav_msgs::msg::dds_::Odometry_"
+    for i, j in edges:
+        expected_types[f"/agent_{i}/relative_position/agent_{j}"] = \
+            "geometry_msgs::msg::dds_::Vector3Stamped_"
+    m = summary["matched_writers"]
+    v.check(all(m.get(t, {}).get("type_names") == [ty] for t, ty in expected_types.items()),
+            "Cyclone discovered one writer on every topic, announced with the ROS 2 DDS type "
+            "name")
+
+    # stamps: on the grid, non-decreasing (the warm-up repeats step 0), world frame
+    bad_stamp = bad_frame = non_finite = 0
+    for t, ss in by_topic.items():
+        prev = -1
+        for s in ss:
+            if s["ns"] % DT_NS or s["ns"] < prev or (s["ns"] == prev and s["ns"] != 0):
+                bad_stamp += 1
+            prev = s["ns"]
+            if t != "/clock" and s["frame"] != "world":
+                bad_frame += 1
+            if not finite(*[s[k] for k in ("f", "tau", "q", "omega", "linear", "angular", "p",
+                                           "v", "w", "d") if k in s]) \
+                    or s.get("cov_finite") is False:
+                non_finite += 1
+    v.check(bad_stamp == 0, f"stamps on the 10 ms grid and increasing per topic "
+                            f"({bad_stamp} bad)")
+    v.check(bad_frame == 0, f"header.frame_id `world` everywhere ({bad_frame} bad)")
+    v.check(non_finite == 0, f"every decoded number finite ({non_finite} samples not)")
+    clocks = [s["ns"] for s in by_topic["/clock"]]
+    v.check(bool(clocks) and clocks[-1] == plant["steps"] * DT_NS,
+            f"/clock reached the last step (t = {clocks[-1] / 1e9 if clocks else None} s)")
+
+    # odometry: bit-exact the positions and velocities plant_sim recorded
+    agents_seen = {s["child"] for i in range(1, n + 1) for s in by_topic[f"/agent_{i}/odom"]}
+    v.check(agents_seen == {f"agent_{i}" for i in range(1, n + 1)},
+            f"odometry of all {n} agents (child_frame_id agent_1..agent_{n})")
+    odom_bad = odom_n = 0
+    for i in range(1, n + 1):
+        for s in by_topic[f"/agent_{i}/odom"]:
+            k = s["ns"] // DT_NS
+            if (k, i) not in rows:
+                continue
+            p, vel, _ = rows[(k, i)]
+            odom_n += 1
+            if s["p"][:dof] != p or s["v"][:dof] != vel or s["q"] != [0, 0, 0, 1] \
+                    or s["cov_len"] != [36, 36]:
+                odom_bad += 1
+    v.figure("odometry_compared", odom_n)
+    v.check(odom_n > 0 and odom_bad == 0,
+            f"odometry p, v equal trajectory.csv bit for bit ({odom_n} samples, "
+            f"{odom_bad} differ)")
+
+    # sensors and steering point: functions of the recorded positions
+    worst = 0.0
+    for i, j in edges:
+        for s in by_topic[f"/agent_{i}/relative_position/agent_{j}"]:
+            k = s["ns"] // DT_NS
+            if (k, i) in rows:
+                d = [a - b for a, b in zip(rows[(k, i)][0], rows[(k, j)][0])]
+                worst = max(worst, max(abs(a - b) for a, b in zip(s["d"][:dof], d)))
+    v.figure("relative_position_max_deviation_m", worst)
+    v.check(worst <= 1e-12, f"relative_position = p_i - p_j of trajectory.csv "
+                            f"(max deviation {worst:.1e} m)")
+    worst = 0.0
+    for s in by_topic["/formation/steering_point"]:
+        k = s["ns"] // DT_NS
+        if (k, 1) in rows:
+            ps = [sum(g[i - 1] * rows[(k, i)][0][a] for i in range(1, n + 1))
+                  for a in range(dof)]
+            worst = max(worst, max(abs(a - b) for a, b in zip(s["p"][:dof], ps)))
+    v.figure("steering_point_max_deviation_m", worst)
+    v.check(worst <= 1e-9, f"steering_point = sum gamma_i p_i of trajectory.csv "
+                           f"(max deviation {worst:.1e} m)")
+
+    # steering: what the pilot published, and what the agents did with it
+    steer = {s["ns"] // DT_NS: s for s in by_topic["/formation/steering"]}
+    qnorm = max((abs(math.sqrt(sum(x * x for x in s["q"])) - 1) for s in steer.values()),
+                default=1.0)
+    v.check(qnorm <= 1e-9, f"steering orientation is a unit quaternion (|q| - 1 up to "
+                           f"{qnorm:.1e})")
+    points = {s["ns"] // DT_NS for s in by_topic["/formation/steering_point"]}
+    v.check(set(steer) <= set(k for k, _ in rows),
+            "every steering command is stamped with a step the plant ran")
+    v.figure("steering_commands_answering_a_decoded_steering_point",
+             len(set(steer) & points))
+    # The gamma-average of the agents' commands is f^F + K w + sum gamma_i ddelta*_i, and
+    # without rotation and with w = 0 (every agent runs every step) that is f^F: the agents'
+    # outputs stamped t_k must reproduce the f^F of the command they held (stamped t_k or
+    # t_{k-1}: real time uses the latest).
+    cmds = defaultdict(dict)
+    for i in range(1, n + 1):
+        for s in by_topic[f"/agent_{i}/cmd_accel"]:
+            cmds[s["ns"] // DT_NS][i] = s["linear"]
+    full = consistent = 0
+    for k, u in cmds.items():
+        if len(u) < n:
+            continue
+        full += 1
+        ubar = [sum(g[i - 1] * u[i][a] for i in u) for a in range(dof)]
+        if any(kk in steer and max(abs(ubar[a] - steer[kk]["f"][a]) for a in range(dof)) <= 1e-9
+               for kk in (k, k - 1)):
+            consistent += 1
+    v.figure("steps_where_gamma_average_of_u_equals_f", [consistent, full])
+    v.check(full > 0 and consistent >= 0.9 * full,
+            f"sum gamma_i u_i = f^F of the held steering command to 1e-9 at {consistent} of "
+            f"{full} steps with all {n} commands decoded (>= 90%)")
+    # the commands the plant applied are the ones Cyclone decoded (zero-order hold: stamp t_k
+    # applied at a step >= k)
+    applied = total = 0
+    for k, u in cmds.items():
+        for i, ui in u.items():
+            total += 1
+            if any(rows.get((j, i), (None, None, None))[2] == ui[:dof] for j in range(k, k + 6)):
+                applied += 1
+    v.figure("cmd_accel_found_applied_in_csv", [applied, total])
+    v.check(total > 0 and applied >= 0.9 * total,
+            f"{applied} of {total} decoded cmd_accel equal, bit for bit, a command plant_sim "
+            f"applied within 5 steps (>= 90%)")
+    return v
+
+
+def steered(d, config, target, tolerance):
+    v = Verdict("steered")
+    _, shape = read_formation(config)
+    n = len(shape)
+    plant = json.load(open(f"{d}/run/summary.json"))
+    cy = json.load(open(f"{d}/cyclone_summary.json"))
+    rows, dof = read_csv(f"{d}/run/trajectory.csv")
+    last = max(k for k, _ in rows)
+    print(f"check 2 ({d.rsplit('/', 1)[-1]}): Cyclone DDS is the pilot, target steering point "
+          f"{target}, {plant['mode']}, {plant['steps']} steps")
+    v.check(plant["completed"], "plant_sim completed the run")
+    v.check(cy["matched_readers"] >= n + 1,
+            f"Cyclone's steering writer matched {cy['matched_readers']} readers (the agents and "
+            f"plant_sim: >= {n + 1})")
+    v.check(cy["answered"] >= 0.9 * plant["steps"],
+            f"Cyclone answered {cy['answered']} steering points of {plant['steps']} steps")
+    first = [rows[(0, i)][0] for i in range(1, n + 1)]
+    final = [rows[(last, i)][0] for i in range(1, n + 1)]
+    want = [[target[a] + shape[i][a] for a in range(dof)] for i in range(n)]
+    err = max(math.dist(p, q) for p, q in zip(final, want))
+    start = max(math.dist(p, q) for p, q in zip(first, want))
+    v.figure("initial_max_position_error_m", start)
+    v.figure("final_max_position_error_m", err)
+    v.figure("final_formation_error_m", plant["final_formation_error"])
+    v.figure("final_steering_point", plant["final_steering_point"])
+    v.figure("final_time_s", plant["final_time"])
+    v.figure("wall_time_s", plant["wall_time_s"])
+    v.figure("counters", plant["counters"])
+    print(f"    max |p_i - (p^F + d_i)|: {start:.3f} m at t = 0, {err:.2e} m at "
+          f"t = {plant['final_time']} s; final formation error "
+          f"{plant['final_formation_error']:.2e} m")
+    v.check(err <= tolerance, f"every agent within {tolerance} m of target + its shape offset "
+                              f"at the end ({err:.2e} m)")
+    return v
+
+
+def main():
+    mode, d = sys.argv[1], sys.argv[2]
+    config = sys.argv[3] if len(sys.argv) > 3 else "config/paper_case.yaml"
+    if mode == "observed":
+        v = observed(d, config)
+    else:
+        target = [float(x) for x in sys.argv[4].split(",")]
+        v = steered(d, config, target, float(sys.argv[5]))
+    sys.exit(v.finish(f"{d}/verdict.json"))
+
+
+if __name__ == "__main__":
+    main()
