@@ -25,4 +25,6 @@ if [ -x tests/cdr_interop/run.sh ]; then
   echo "== CDR interop against rosbags (independent encoder)"
   bash tests/cdr_interop/run.sh
 fi
+echo "== DDS interop against Cyclone DDS (rmw_cyclonedds' DDS) in a private netns"
+bash tests/cyclone_interop/run.sh
 echo "== all tests passed"
