@@ -468,8 +468,7 @@ impl<'a> State<'a> {
                     .unwrap_or(false);
                 // The nonconvex condition itself: the candidate's poles strictly in the target
                 // region (margin 1e-6 r, so that a certificate with margin exists).
-                let scale = cand_region.r();
-                let inside = poles.iter().all(|z| cand_region.margin(*z) > 1e-6 * scale);
+                let inside = all_inside(&cand_region, &poles);
                 if inside && f_ok {
                     accepted = Some((out.theta, ly, poles));
                     break;
@@ -556,6 +555,16 @@ impl<'a> State<'a> {
     pub fn elapsed(&self) -> f64 {
         self.t0.elapsed().as_secs_f64()
     }
+}
+
+/// Margin (relative to r) by which accepted poles must lie inside a target region.
+const ACCEPT_MARGIN: f64 = 1e-6;
+
+fn all_inside(region: &Region, poles: &[C64]) -> bool {
+    let scale = region.r();
+    poles
+        .iter()
+        .all(|z| region.margin(*z) > ACCEPT_MARGIN * scale)
 }
 
 /// Runs the CCL + performance-shaping loop from `initial` in `region0` as configured.

@@ -257,7 +257,7 @@ pub trait SdpBackend {
     ) -> SdpOutcome;
 }
 
-/// Clarabel with the qdldl direct solver.
+/// Clarabel with faer's sparse LDL^T, one thread.
 #[derive(Debug, Clone, Default)]
 pub struct Clarabel {
     /// Print Clarabel's own log.
@@ -338,10 +338,16 @@ fn solve(
 ) -> (SolverStatus, Vec<f64>, f64, u32, f64, usize) {
     let p = CscMatrix::<f64>::zeros((n_var, n_var));
     let a = CscMatrix::new_from_triplets(bld.offset, n_var, bld.rows, bld.cols, bld.vals);
+    // faer's supernodal LDL^T factors the dense Hessian blocks of the PSD cones with dense
+    // kernels (QDLDL is column by column): about 2x faster per SDP on the paper's case. No
+    // chordal decomposition: every cone is a dense LMI block already.
     let settings = DefaultSettingsBuilder::default()
         .verbose(verbose)
         .max_iter(200)
         .presolve_enable(false)
+        .direct_solve_method("faer".into())
+        .chordal_decomposition_enable(false)
+        .max_threads(1)
         .build()
         .expect("valid Clarabel settings");
     let ncones = bld.cones.len();
