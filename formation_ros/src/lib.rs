@@ -14,10 +14,13 @@
 //! * [`logging`]: stderr + `/rosout`, rate-limited warnings;
 //! * [`convert`]: messages <-> `formation_core` values, stamps <-> steps, input validation;
 //! * [`load`]: configuration files and agent selections with errors naming file/field/agent;
-//! * [`record`]: the run figures of `formation_core::sim`, for the plant's CSV and summary.
+//! * [`record`]: the run figures of `formation_core::sim`, for the plant's CSV and summary;
+//! * [`bag`]: MCAP recording (ros2 profile: `ros2msg` schemas, CDR messages as published);
+//! * [`plot`]: SVG figures of a run (trajectories, formation errors, positions).
 
 #![deny(missing_docs)]
 
+pub mod bag;
 pub mod context;
 pub mod convert;
 pub mod counters;
@@ -26,6 +29,7 @@ pub mod load;
 pub mod logging;
 pub mod node;
 pub mod params;
+pub mod plot;
 pub mod qos;
 pub mod record;
 pub mod ros_args;

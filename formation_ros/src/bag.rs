@@ -1,0 +1,293 @@
+//! MCAP recording in the `ros2` profile, so that `ros2 bag info/play` (with the mcap storage
+//! plugin) and Foxglove open the file as they open a rosbag2 recording:
+//!
+//! * one schema per message type: name `pkg/msg/Name`, encoding `ros2msg`, data the type's
+//!   [`RosMessage::DEFINITION`] (rosbag2's concatenated `.msg` text);
+//! * one channel per topic: the ROS topic name, message encoding `cdr`, metadata
+//!   `offered_qos_profiles` (rosbag2's YAML of the writer's QoS);
+//! * every message is the serialized payload RustDDS puts on the wire for it ([`cdr_bytes`]:
+//!   4-byte encapsulation header `00 01 00 00` + little-endian CDR body), the bytes rosbag2
+//!   stores; log and publish times are given by the caller (the plant uses simulated time);
+//! * chunked (1 MiB chunks, uncompressed: no C compression library in the build) with message
+//!   indexes, chunk indexes, statistics and summary offsets, so readers can seek.
+//!
+//! Errors name the file. [`Recorder::finish`] writes the summary section and the footer and
+//! flushes the file; a recorder dropped without it leaves a file without summary (readable by
+//! streaming readers, as `mcap recover` does), so callers finish on every exit path.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+
+use formation_msgs::RosMessage;
+use ros2_client::dds::rustdds::{
+    self,
+    no_key::{DeserializerAdapter, SerializerAdapter},
+    CDRDeserializerAdapter, CDRSerializerAdapter, SerializedPayload,
+};
+use ros2_client::qos::{Durability, History, Reliability};
+use ros2_client::QosProfile;
+use serde::{de::DeserializeOwned, Serialize};
+
+use crate::{Error, Result};
+
+/// The serialized payload that a ros2-client `Publisher` sends for `msg` (RustDDS's
+/// `CDRSerializerAdapter`, little endian), encapsulation header included.
+pub fn cdr_bytes<T: Serialize>(msg: &T) -> std::result::Result<Vec<u8>, String> {
+    let body = <CDRSerializerAdapter<T> as SerializerAdapter<T>>::to_bytes(msg)
+        .map_err(|e| format!("CDR serialization failed: {e}"))?;
+    let encoding = <CDRSerializerAdapter<T> as SerializerAdapter<T>>::output_encoding();
+    Ok(rustdds::bytes::Bytes::from(SerializedPayload::new_from_bytes(encoding, body)).to_vec())
+}
+
+/// Decodes a serialized payload (encapsulation header + CDR body) the way a ros2-client
+/// `Subscription` does (RustDDS's `CDRDeserializerAdapter`).
+pub fn decode_cdr<T: DeserializeOwned>(bytes: &[u8]) -> std::result::Result<T, String> {
+    let payload = SerializedPayload::from_bytes(&rustdds::bytes::Bytes::copy_from_slice(bytes))
+        .map_err(|e| format!("bad serialized payload: {e}"))?;
+    let encoding = payload.representation_identifier;
+    if !<CDRDeserializerAdapter<T> as DeserializerAdapter<T>>::supported_encodings()
+        .contains(&encoding)
+    {
+        return Err(format!(
+            "unsupported representation identifier {encoding:?}"
+        ));
+    }
+    <CDRDeserializerAdapter<T> as DeserializerAdapter<T>>::from_bytes(&payload.value, encoding)
+        .map_err(|e| format!("CDR decoding failed: {e}"))
+}
+
+/// rosbag2's `offered_qos_profiles` YAML (one profile, numeric enums as rosbag2 writes them
+/// since Foxy: history 1 keep last / 2 keep all, reliability 1 reliable / 2 best effort,
+/// durability 1 transient local / 2 volatile, liveliness 1 automatic, infinite durations).
+pub fn offered_qos_yaml(qos: &QosProfile) -> String {
+    let (history, depth) = match qos.history {
+        History::KeepAll => (2, 0),
+        History::KeepLast { depth } => (1, depth),
+    };
+    let reliability = match qos.reliability {
+        Reliability::BestEffort => 2,
+        Reliability::Reliable { .. } => 1,
+    };
+    let durability = match qos.durability {
+        Durability::TransientLocal => 1,
+        Durability::Volatile => 2,
+    };
+    let inf = "\n    sec: 2147483647\n    nsec: 4294967295";
+    format!(
+        "- history: {history}\n  depth: {depth}\n  reliability: {reliability}\n  durability: {durability}\n  deadline:{inf}\n  lifespan:{inf}\n  liveliness: 1\n  liveliness_lease_duration:{inf}\n  avoid_ros_namespace_conventions: false"
+    )
+}
+
+/// A channel of a [`Recorder`] carrying messages of type `T`.
+#[derive(Debug)]
+pub struct Channel<T> {
+    id: u16,
+    topic: String,
+    _type: PhantomData<fn(&T)>,
+}
+
+impl<T> Channel<T> {
+    /// The topic name.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+}
+
+/// An MCAP file being written (module documentation).
+pub struct Recorder {
+    path: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    schemas: BTreeMap<&'static str, u16>,
+    topics: BTreeMap<String, &'static str>,
+    sequence: u32,
+    messages: u64,
+    bytes: u64,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .field("messages", &self.messages)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Recorder {
+    /// Creates (truncates) `path` and writes the MCAP header (profile `ros2`).
+    pub fn create(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        let file = File::create(&path)
+            .map_err(|e| Error::config(format!("{}: cannot create: {e}", path.display())))?;
+        let writer = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!(
+                "formation_ros ",
+                env!("CARGO_PKG_VERSION"),
+                " (mcap-rs)"
+            ))
+            .compression(None)
+            .chunk_size(Some(1 << 20))
+            .create(BufWriter::with_capacity(1 << 16, file))
+            .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))?;
+        Ok(Recorder {
+            path,
+            writer: Some(writer),
+            schemas: BTreeMap::new(),
+            topics: BTreeMap::new(),
+            sequence: 0,
+            messages: 0,
+            bytes: 0,
+        })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages written so far.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// Message bytes (CDR payloads) written so far.
+    pub fn payload_bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    fn io_error(&self, what: &str, e: impl std::fmt::Display) -> Error {
+        Error::runtime(format!("{}: {what}: {e}", self.path.display()))
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>> {
+        let path = self.path.display().to_string();
+        self.writer
+            .as_mut()
+            .ok_or_else(|| Error::runtime(format!("{path}: the recording is already finished")))
+    }
+
+    /// Adds the channel of `topic` with messages of type `T` (the schema once per type), the
+    /// writer's QoS in `offered_qos_profiles`. A topic can be added once.
+    pub fn channel<T: RosMessage>(&mut self, topic: &str, qos: &QosProfile) -> Result<Channel<T>> {
+        if let Some(other) = self.topics.get(topic) {
+            return Err(Error::runtime(format!(
+                "{}: topic {topic} is already recorded (as {other})",
+                self.path.display()
+            )));
+        }
+        let schema = match self.schemas.get(T::TYPE_NAME) {
+            Some(&id) => id,
+            None => {
+                let r =
+                    self.writer()?
+                        .add_schema(T::TYPE_NAME, "ros2msg", T::DEFINITION.as_bytes());
+                let id = r.map_err(|e| self.io_error("cannot write a schema", e))?;
+                self.schemas.insert(T::TYPE_NAME, id);
+                id
+            }
+        };
+        let mut metadata = BTreeMap::new();
+        metadata.insert("offered_qos_profiles".to_string(), offered_qos_yaml(qos));
+        let r = self.writer()?.add_channel(schema, topic, "cdr", &metadata);
+        let id = r.map_err(|e| self.io_error("cannot write a channel", e))?;
+        self.topics.insert(topic.to_string(), T::TYPE_NAME);
+        Ok(Channel {
+            id,
+            topic: topic.to_string(),
+            _type: PhantomData,
+        })
+    }
+
+    /// Writes already serialized bytes (from [`cdr_bytes`]) on `channel`.
+    pub fn write_bytes<T>(
+        &mut self,
+        channel: &Channel<T>,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<()> {
+        let header = mcap::records::MessageHeader {
+            channel_id: channel.id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
+        let r = self.writer()?.write_to_known_channel(&header, data);
+        r.map_err(|e| self.io_error(&format!("cannot write a {} message", channel.topic), e))?;
+        self.sequence = self.sequence.wrapping_add(1);
+        self.messages += 1;
+        self.bytes += data.len() as u64;
+        Ok(())
+    }
+
+    /// Serializes `msg` as a publisher would and writes it on `channel`.
+    pub fn write<T: RosMessage>(
+        &mut self,
+        channel: &Channel<T>,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        msg: &T,
+    ) -> Result<()> {
+        let data = cdr_bytes(msg).map_err(|e| self.io_error(channel.topic(), e))?;
+        self.write_bytes(channel, log_time_ns, publish_time_ns, &data)
+    }
+
+    /// Writes the summary section and the footer, flushes and syncs the file. Returns the file
+    /// size in bytes.
+    pub fn finish(&mut self) -> Result<u64> {
+        let Some(mut w) = self.writer.take() else {
+            return Err(self.io_error("finish", "the recording is already finished"));
+        };
+        w.finish()
+            .map_err(|e| self.io_error("cannot write the summary", e))?;
+        let mut file = w.into_inner();
+        file.flush().map_err(|e| self.io_error("cannot write", e))?;
+        let file = file
+            .into_inner()
+            .map_err(|e| self.io_error("cannot write", e.error()))?;
+        file.sync_all()
+            .map_err(|e| self.io_error("cannot sync", e))?;
+        let len = file
+            .metadata()
+            .map_err(|e| self.io_error("cannot stat", e))?
+            .len();
+        Ok(len)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_msgs::{Time, Vector3, Vector3Stamped};
+
+    #[test]
+    fn cdr_bytes_have_the_encapsulation_header() {
+        let m = Vector3Stamped {
+            header: formation_msgs::Header::world(Time::new(1, 2)),
+            vector: Vector3::new(1.0, 2.0, 3.0),
+        };
+        let b = cdr_bytes(&m).unwrap();
+        assert_eq!(&b[..4], &[0, 1, 0, 0]);
+        // header: stamp 8, frame_id "world" = 4 + 6, pad to 8 -> 24, then 3 doubles
+        assert_eq!(b.len(), 4 + 24 + 24);
+        assert_eq!(f64::from_le_bytes(b[28..36].try_into().unwrap()), 1.0);
+    }
+
+    #[test]
+    fn qos_yaml_follows_the_profile() {
+        let y = offered_qos_yaml(&crate::qos::LOCKSTEP);
+        assert!(y.contains("history: 1\n  depth: 16\n  reliability: 1\n  durability: 1\n"));
+        let y = offered_qos_yaml(&crate::qos::CLOCK);
+        assert!(y.contains("depth: 1\n  reliability: 2\n  durability: 2\n"));
+    }
+
+    #[test]
+    fn unwritable_path_is_named() {
+        let e = Recorder::create("/nonexistent-dir/run.mcap").unwrap_err();
+        assert!(e.to_string().contains("/nonexistent-dir/run.mcap"), "{e}");
+    }
+}
