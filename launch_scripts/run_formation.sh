@@ -3,7 +3,13 @@
 # stops everything it started, and leaves in the output directory:
 #   logs/<node>.log    one log per process (stderr + stdout)
 #   trajectory.csv     every step (t,agent,p...,v...,u...), written by plant_sim
-#   summary.json       final formation error, steering point, steps per second, counters
+#   run.mcap           every message plant_sim published and received (ROS 2 CDR, ros2msg
+#                      schemas, simulated time): `ros2 bag info DIR/run.mcap`, Foxglove
+#   trajectories.svg   agent paths in the x-y plane and the steering point (paper Figs. 6, 8)
+#   formation_errors.svg  |e_ij| versus time for every sensing edge (paper Figs. 7, 9)
+#   positions.svg      positions versus time
+#   summary.json       final formation error, steering point, steps per second, counters,
+#                      the recording's size and write time, the list of files
 #
 #   launch_scripts/run_formation.sh [--config C] [--gains G] [--scenario S] [--duration T]
 #       [--agents-per-process K] [--out DIR] [--realtime] [--network] [--bin-dir DIR]
@@ -31,7 +37,7 @@ PLANT_ARGS=""
 PILOT_ARGS=""
 AGENT_ARGS=""
 
-usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_formation: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -64,7 +70,8 @@ for b in plant_sim pilot_node agent_node; do
 done
 OUT="${OUT:-$ROOT/out/$SCENARIO}"
 mkdir -p "$OUT/logs" || die "cannot create $OUT/logs"
-rm -f "$OUT/trajectory.csv" "$OUT/summary.json" "$OUT"/logs/*.log
+rm -f "$OUT/trajectory.csv" "$OUT/summary.json" "$OUT/run.mcap" "$OUT/trajectories.svg" \
+    "$OUT/formation_errors.svg" "$OUT/positions.svg" "$OUT"/logs/*.log
 
 if [ "$NETWORK" = 0 ] && [ -z "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" ] && [ -z "${ROS_LOCALHOST_ONLY:-}" ]; then
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
@@ -160,7 +167,7 @@ trap - INT TERM
 stop_all
 # the agents and the pilot must have stopped cleanly too
 if [ $status -eq 0 ]; then
-    echo "run_formation: done; $OUT/trajectory.csv, $OUT/summary.json" >&2
+    echo "run_formation: done; $OUT/trajectory.csv, $OUT/run.mcap, $OUT/*.svg, $OUT/summary.json" >&2
     cat "$OUT/summary.json"
 fi
 exit $status

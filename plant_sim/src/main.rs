@@ -13,8 +13,16 @@
 //!   `--stale-after` seconds is counted stale.
 //!
 //! Every step is recorded to `<out>/trajectory.csv` (`formation_core::sim::trajectory_csv`'s
-//! format) and the run's figures to `<out>/summary.json`.
+//! format) and the run's figures to `<out>/summary.json`. With `--record` (the default) every
+//! message the plant publishes (clock, measurements, steering point, odometry, markers) and
+//! every message it receives (each agent's `cmd_accel`, the pilot's steering command) goes to
+//! `<out>/run.mcap` (`formation_ros::bag`: ros2 profile, CDR bytes as published, log and
+//! publish times in simulated ns; received messages are logged at the step they arrived in).
+//! At the end, `trajectories.svg`, `formation_errors.svg` and `positions.svg`
+//! (`formation_ros::plot`) are drawn from the recorded steps. On Ctrl-C or a stalled step the
+//! files are still completed (CSV flushed, MCAP summary written, figures drawn).
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -22,13 +30,14 @@ use std::time::{Duration, Instant};
 use formation_core::config::{self, Scenario};
 use formation_core::pilot::SteeringCommand as CoreSteering;
 use formation_core::plant::Plant;
-use formation_core::sim::StepRecord;
+use formation_core::sim::{SimResult, SimSummary, StepRecord};
 use formation_core::vstruct::VirtualStructure;
 use formation_core::Formation;
 use formation_msgs::{
-    AccelStamped, Clock, ColorRGBA, Header, Marker, MarkerArray, Odometry, Point, SteeringCommand,
-    Vector3, Vector3Stamped,
+    AccelStamped, Clock, ColorRGBA, Header, Marker, MarkerArray, Odometry, Point, RosMessage,
+    SteeringCommand, Time, Vector3, Vector3Stamped,
 };
+use formation_ros::bag::{Channel, Recorder};
 use formation_ros::context::{create_context, DdsEnv};
 use formation_ros::convert::{self, StepClock};
 use formation_ros::counters::Counters;
@@ -36,7 +45,7 @@ use formation_ros::logging::Logger;
 use formation_ros::node::{self, RosNode};
 use formation_ros::ros_args::CommandLine;
 use formation_ros::settings::{self, Kind, Settings, Spec};
-use formation_ros::{load, qos, record, topics, Error, Result};
+use formation_ros::{load, plot, qos, record, topics, Error, Result};
 use nalgebra::Vector3 as V3;
 use ros2_client::Publisher;
 use tokio::sync::mpsc;
@@ -67,7 +76,13 @@ const SPECS: &[Spec] = &[
         name: "out",
         kind: Kind::String,
         default: "",
-        help: "directory for trajectory.csv and summary.json (empty: write nothing)",
+        help: "directory for trajectory.csv, summary.json, run.mcap and the SVG figures (empty: write nothing)",
+    },
+    Spec {
+        name: "record",
+        kind: Kind::Bool,
+        default: "true",
+        help: "record every published and received message to <out>/run.mcap",
     },
     Spec {
         name: "realtime",
@@ -130,10 +145,35 @@ const LIMIT: Duration = Duration::from_secs(1);
 struct Outputs {
     csv: Option<std::io::BufWriter<std::fs::File>>,
     dir: Option<std::path::PathBuf>,
+    /// Every step, for the figures (kept only when there is an output directory).
+    history: Vec<StepRecord>,
+}
+
+/// The MCAP channels of the plant's topics (the order of the publishers).
+struct Channels {
+    clock: Channel<Clock>,
+    measurements: Vec<Channel<Vector3Stamped>>,
+    steering_point: Channel<Odometry>,
+    odom: Vec<Channel<Odometry>>,
+    markers: Channel<MarkerArray>,
+    cmd: Vec<Channel<AccelStamped>>,
+    steering: Channel<SteeringCommand>,
+}
+
+/// The recording: the file, its channels and the time spent writing it.
+struct Bag {
+    rec: Recorder,
+    ch: Channels,
+    seconds: f64,
+}
+
+fn nanos(t: &Time) -> u64 {
+    u64::try_from(t.to_nanos()).unwrap_or(0)
 }
 
 struct Io {
     clock: StepClock,
+    bag: RefCell<Option<Bag>>,
     edges: Vec<(usize, usize)>,
     measurements: Vec<Publisher<Vector3Stamped>>,
     steering_point: Publisher<Odometry>,
@@ -147,6 +187,48 @@ struct Io {
 }
 
 impl Io {
+    /// Records `msg` (stamped `stamp`) on the channel `pick` chooses, then publishes it.
+    fn emit<T: RosMessage + std::fmt::Debug>(
+        &self,
+        what: &str,
+        publisher: &Publisher<T>,
+        pick: impl Fn(&Channels) -> &Channel<T>,
+        stamp: Time,
+        msg: T,
+        c: &mut Counters,
+    ) -> Result<()> {
+        if let Some(bag) = self.bag.borrow_mut().as_mut() {
+            let t = Instant::now();
+            let ns = nanos(&stamp);
+            bag.rec.write(pick(&bag.ch), ns, ns, &msg)?;
+            bag.seconds += t.elapsed().as_secs_f64();
+        }
+        self.warn_publish(what, publisher.publish(msg), c);
+        Ok(())
+    }
+
+    /// Records a received message at step k (publish time: its stamp when on or after t_0).
+    fn record_input<T: RosMessage>(
+        &self,
+        k: u64,
+        pick: impl Fn(&Channels) -> &Channel<T>,
+        stamp: &Time,
+        msg: &T,
+    ) -> Result<()> {
+        if let Some(bag) = self.bag.borrow_mut().as_mut() {
+            let t = Instant::now();
+            let log = nanos(&self.clock.stamp(k));
+            let publish = if stamp.to_nanos() >= 0 {
+                nanos(stamp)
+            } else {
+                log
+            };
+            bag.rec.write(pick(&bag.ch), log, publish, msg)?;
+            bag.seconds += t.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
     fn warn_publish<E: std::fmt::Debug>(
         &self,
         what: &str,
@@ -162,21 +244,38 @@ impl Io {
     }
 
     /// Publishes the clock, every sensor and the steering point for step k.
-    fn publish_inputs(&self, k: u64, plant: &Plant, c: &mut Counters) {
+    fn publish_inputs(&self, k: u64, plant: &Plant, c: &mut Counters) -> Result<()> {
         let stamp = self.clock.stamp(k);
-        self.warn_publish("/clock", self.clock_pub.publish(Clock { clock: stamp }), c);
+        self.emit(
+            "/clock",
+            &self.clock_pub,
+            |ch| &ch.clock,
+            stamp,
+            Clock { clock: stamp },
+            c,
+        )?;
         let (ps, vs) = plant.steering_point();
         if self.inject == Some(k) {
             if let Some(p) = self.measurements.first() {
                 let nan = V3::new(f64::NAN, 0.0, 0.0);
-                self.warn_publish(
+                self.emit(
                     "a NaN measurement",
-                    p.publish(convert::measurement_msg(stamp, &nan)),
+                    p,
+                    |ch| &ch.measurements[0],
+                    stamp,
+                    convert::measurement_msg(stamp, &nan),
                     c,
-                );
+                )?;
             }
             let bad = convert::odometry(stamp, "steering_point", &V3::new(f64::NAN, 0.0, 0.0), &vs);
-            self.warn_publish("a NaN steering point", self.steering_point.publish(bad), c);
+            self.emit(
+                "a NaN steering point",
+                &self.steering_point,
+                |ch| &ch.steering_point,
+                stamp,
+                bad,
+                c,
+            )?;
             c.bump("injected_nan");
             let (i, j) = self.edges[0];
             self.log.warn(&format!(
@@ -185,7 +284,7 @@ impl Io {
             ));
         }
         let mut by_agent: BTreeMap<usize, Vec<(usize, V3<f64>)>> = BTreeMap::new();
-        for (e, pubr) in self.edges.iter().zip(&self.measurements) {
+        for (ei, (e, pubr)) in self.edges.iter().zip(&self.measurements).enumerate() {
             let m = by_agent
                 .entry(e.0)
                 .or_insert_with(|| plant.measurements(e.0));
@@ -194,18 +293,23 @@ impl Io {
                 .find(|(j, _)| *j == e.1)
                 .map(|(_, d)| *d)
                 .unwrap_or_default();
-            self.warn_publish(
+            self.emit(
                 "a measurement",
-                pubr.publish(convert::measurement_msg(stamp, &d)),
+                pubr,
+                |ch| &ch.measurements[ei],
+                stamp,
+                convert::measurement_msg(stamp, &d),
                 c,
-            );
+            )?;
         }
-        self.warn_publish(
+        self.emit(
             "the steering point",
-            self.steering_point
-                .publish(convert::odometry(stamp, "steering_point", &ps, &vs)),
+            &self.steering_point,
+            |ch| &ch.steering_point,
+            stamp,
+            convert::odometry(stamp, "steering_point", &ps, &vs),
             c,
-        );
+        )?;
         if self.odom_every > 0 && k.is_multiple_of(self.odom_every) {
             for (i, p) in self.odom.iter().enumerate() {
                 let o = convert::odometry(
@@ -214,14 +318,21 @@ impl Io {
                     &plant.positions()[i],
                     &plant.velocities()[i],
                 );
-                self.warn_publish("odometry", p.publish(o), c);
+                self.emit("odometry", p, |ch| &ch.odom[i], stamp, o, c)?;
             }
         }
+        Ok(())
     }
 
-    fn publish_markers(&self, k: u64, formation: &Formation, rec: &StepRecord, c: &mut Counters) {
+    fn publish_markers(
+        &self,
+        k: u64,
+        formation: &Formation,
+        rec: &StepRecord,
+        c: &mut Counters,
+    ) -> Result<()> {
         if self.markers_every == 0 || !k.is_multiple_of(self.markers_every) {
-            return;
+            return Ok(());
         }
         let header = Header::world(self.clock.stamp(k));
         let pt = |v: &V3<f64>| Point::new(v.x, v.y, v.z);
@@ -290,7 +401,14 @@ impl Io {
                 ),
             ],
         };
-        self.warn_publish("markers", self.markers.publish(array), c);
+        self.emit(
+            "markers",
+            &self.markers,
+            |ch| &ch.markers,
+            self.clock.stamp(k),
+            array,
+            c,
+        )
     }
 }
 
@@ -374,6 +492,7 @@ async fn run() -> Result<()> {
     let mut out = Outputs {
         csv: None,
         dir: None,
+        history: Vec::new(),
     };
     if !settings.string("out").is_empty() {
         let dir = std::path::PathBuf::from(settings.string("out"));
@@ -411,6 +530,38 @@ async fn run() -> Result<()> {
     }
     let markers = rn.publisher::<MarkerArray>(topics::MARKERS, qos::VIEWER)?;
     let clock_pub = rn.publisher::<Clock>(topics::CLOCK, qos::CLOCK)?;
+    let bag = match &out.dir {
+        Some(dir) if settings.boolean("record") => {
+            let mut rec = Recorder::create(dir.join("run.mcap"))?;
+            let sensor = qos::data(realtime, true);
+            let command = qos::data(realtime, false);
+            let mut ch = Channels {
+                clock: rec.channel(topics::CLOCK, &qos::CLOCK)?,
+                measurements: Vec::new(),
+                steering_point: rec.channel(topics::STEERING_POINT, &sensor)?,
+                odom: Vec::new(),
+                markers: rec.channel(topics::MARKERS, &qos::VIEWER)?,
+                cmd: Vec::new(),
+                steering: rec.channel(topics::STEERING, &command)?,
+            };
+            for &(i, j) in &edges {
+                ch.measurements
+                    .push(rec.channel(&topics::relative_position(i + 1, j + 1), &sensor)?);
+            }
+            for i in 1..=n {
+                ch.odom.push(rec.channel(&topics::odom(i), &qos::VIEWER)?);
+            }
+            for i in 1..=n {
+                ch.cmd.push(rec.channel(&topics::cmd_accel(i), &command)?);
+            }
+            Some(Bag {
+                rec,
+                ch,
+                seconds: 0.0,
+            })
+        }
+        _ => None,
+    };
     let (tx, mut rx) = mpsc::unbounded_channel();
     for i in 0..n {
         let sub =
@@ -431,6 +582,7 @@ async fn run() -> Result<()> {
     ));
     let io = Io {
         clock,
+        bag: RefCell::new(bag),
         edges: edges.clone(),
         measurements,
         steering_point,
@@ -477,7 +629,10 @@ async fn run() -> Result<()> {
             formation_errors: record::formation_errors(&formation, plant.positions(), &steering),
         };
         csv_write(out, &record::csv_rows(dof, dt, &rec, k == 0))?;
-        io.publish_markers(k, &formation, &rec, counters);
+        if out.dir.is_some() {
+            out.history.push(rec.clone());
+        }
+        io.publish_markers(k, &formation, &rec, counters)?;
         if k < steps {
             plant.step(&u)?;
         }
@@ -485,9 +640,16 @@ async fn run() -> Result<()> {
     };
 
     let absorb = |ev: Input,
+                  k: u64,
                   held: &mut Vec<Option<(u64, V3<f64>)>>,
                   latest_steering: &mut Option<(u64, CoreSteering)>,
-                  counters: &mut Counters| {
+                  counters: &mut Counters|
+     -> Result<()> {
+        match &ev {
+            Input::Command(i, Ok(m)) => io.record_input(k, |ch| &ch.cmd[*i], &m.header.stamp, m)?,
+            Input::Steering(Ok(m)) => io.record_input(k, |ch| &ch.steering, &m.header.stamp, m)?,
+            _ => {}
+        }
         match ev {
             Input::Command(i, r) => match r.map_err(|e| format!("unreadable: {e}")).and_then(|m| {
                 let kk = clock
@@ -523,6 +685,7 @@ async fn run() -> Result<()> {
                 Err(_) => counters.bump("dropped_steering"),
             },
         }
+        Ok(())
     };
     if realtime {
         // warm-up: step 0 is published again every 50 ms until every agent and the pilot
@@ -534,14 +697,14 @@ async fn run() -> Result<()> {
                 log.warn("real time: not every node answered step 0 before the start-up timeout; starting anyway");
                 break;
             }
-            io.publish_inputs(0, &plant, &mut counters);
+            io.publish_inputs(0, &plant, &mut counters)?;
             let until = tokio::time::Instant::now() + Duration::from_millis(50);
             loop {
                 tokio::select! {
                     _ = &mut shutdown => { aborted = Some("interrupted while warming up".to_string()); break 'warm; }
                     _ = tokio::time::sleep_until(until) => break,
                     ev = rx.recv() => match ev {
-                        Some(ev) => absorb(ev, &mut held, &mut latest_steering, &mut counters),
+                        Some(ev) => absorb(ev, 0, &mut held, &mut latest_steering, &mut counters)?,
                         None => break 'warm,
                     },
                 }
@@ -555,11 +718,11 @@ async fn run() -> Result<()> {
                 _ = &mut shutdown => { aborted = Some(format!("interrupted at step {k}")); break 'rt; }
                 ev = rx.recv() => {
                     let Some(ev) = ev else { break 'rt };
-                    absorb(ev, &mut held, &mut latest_steering, &mut counters);
+                    absorb(ev, k, &mut held, &mut latest_steering, &mut counters)?;
                 }
                 tick = interval.tick() => {
                     if tick.elapsed() > Duration::from_secs_f64(dt) { counters.bump("overrun"); }
-                    io.publish_inputs(k, &plant, &mut counters);
+                    io.publish_inputs(k, &plant, &mut counters)?;
                     let mut u = Vec::with_capacity(n);
                     for (i, h) in held.iter().enumerate() {
                         match h {
@@ -584,7 +747,7 @@ async fn run() -> Result<()> {
         }
     } else {
         'lock: while k <= steps {
-            io.publish_inputs(k, &plant, &mut counters);
+            io.publish_inputs(k, &plant, &mut counters)?;
             if k == 0 {
                 log.info("lockstep: step 0 published, waiting for the pilot and every agent");
             }
@@ -614,7 +777,10 @@ async fn run() -> Result<()> {
                 match ev {
                     Input::Command(i, r) => {
                         let m = match r {
-                            Ok(m) => m,
+                            Ok(m) => {
+                                io.record_input(k, |ch| &ch.cmd[i], &m.header.stamp, &m)?;
+                                m
+                            }
                             Err(e) => {
                                 counters.bump("dropped_command_unreadable");
                                 log.warn_limited("cmd_unreadable", LIMIT, || {
@@ -649,7 +815,10 @@ async fn run() -> Result<()> {
                     }
                     Input::Steering(r) => {
                         let m = match r {
-                            Ok(m) => m,
+                            Ok(m) => {
+                                io.record_input(k, |ch| &ch.steering, &m.header.stamp, &m)?;
+                                m
+                            }
                             Err(_) => {
                                 counters.bump("dropped_steering_unreadable");
                                 continue;
@@ -695,6 +864,60 @@ async fn run() -> Result<()> {
             .map_err(|e| Error::runtime(format!("writing trajectory.csv: {e}")))?;
     }
     let done = k.saturating_sub(1);
+    let mut files = vec![serde_json::Value::from("trajectory.csv")];
+    let mut recording = serde_json::Value::Null;
+    if let Some(mut bag) = io.bag.borrow_mut().take() {
+        let t = Instant::now();
+        let size = bag.rec.finish()?;
+        let seconds = bag.seconds + t.elapsed().as_secs_f64();
+        log.info(&format!(
+            "wrote {} ({} messages, {size} bytes, {seconds:.3} s writing)",
+            bag.rec.path().display(),
+            bag.rec.messages()
+        ));
+        files.push("run.mcap".into());
+        recording = serde_json::json!({
+            "file": "run.mcap",
+            "messages": bag.rec.messages(),
+            "bytes": size,
+            "payload_bytes": bag.rec.payload_bytes(),
+            "write_seconds": seconds,
+        });
+    }
+    if let Some(dir) = &out.dir {
+        let result = SimResult {
+            dof,
+            dt,
+            edges: edges.clone(),
+            records: std::mem::take(&mut out.history),
+            summary: match (&first, &last) {
+                (Some(f), Some(l)) => record::summary(f, l, done as usize, peak),
+                _ => SimSummary {
+                    steps: 0,
+                    final_time: 0.0,
+                    initial_steering_point: V3::zeros(),
+                    final_steering_point: V3::zeros(),
+                    max_final_formation_error: 0.0,
+                    peak_formation_error: 0.0,
+                },
+            },
+        };
+        let source = std::path::Path::new(&formation.source)
+            .file_name()
+            .map_or(formation.source.clone(), |f| {
+                f.to_string_lossy().into_owned()
+            });
+        let title = format!("{} ({source})", scenario.name);
+        for name in plot::write(dir, &result, &title)? {
+            files.push(name.into());
+        }
+        log.info(&format!(
+            "wrote the figures {:?} in {}",
+            plot::FILES,
+            dir.display()
+        ));
+    }
+    files.push("summary.json".into());
     let summary = match (&first, &last) {
         (Some(f), Some(l)) => {
             let s = record::summary(f, l, done as usize, peak);
@@ -719,10 +942,12 @@ async fn run() -> Result<()> {
                 "steps_per_second": if wall > 0.0 { s.steps as f64 / wall } else { 0.0 },
                 "counters": counters.to_json(),
                 "csv": "trajectory.csv",
+                "recording": recording,
+                "files": files,
             })
         }
         _ => {
-            serde_json::json!({"scenario": scenario.name, "completed": false, "steps": 0, "counters": counters.to_json()})
+            serde_json::json!({"scenario": scenario.name, "completed": false, "steps": 0, "counters": counters.to_json(), "recording": recording, "files": files})
         }
     };
     write_summary(&out, &summary, &log)?;
