@@ -25,4 +25,6 @@ if [ -x tests/cdr_interop/run.sh ]; then
   echo "== CDR interop against rosbags (independent encoder)"
   bash tests/cdr_interop/run.sh
 fi
+echo "== MCAP recording of a DDS run read back by the PyPI mcap readers (independent decoder)"
+bash tests/mcap_check/run.sh
 echo "== all tests passed"

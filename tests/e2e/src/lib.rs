@@ -103,6 +103,32 @@ impl Run {
         std::fs::read_to_string(self.dir.join("trajectory.csv")).expect("trajectory.csv")
     }
 
+    /// The messages of `run.mcap` in file order: (topic, log time in ns, CDR payload), read
+    /// with the `mcap` crate's streaming reader; panics unless the file has a summary
+    /// section (it was finished).
+    pub fn mcap_messages(&self) -> Vec<(String, u64, Vec<u8>)> {
+        let path = self.dir.join("run.mcap");
+        let data = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(
+            mcap::Summary::read(&data).expect("MCAP summary").is_some(),
+            "{}: no summary section",
+            path.display()
+        );
+        mcap::MessageStream::new(&data)
+            .expect("MCAP")
+            .map(|m| {
+                let m = m.expect("MCAP message");
+                (m.channel.topic.clone(), m.log_time, m.data.to_vec())
+            })
+            .collect()
+    }
+
+    /// The text of an SVG figure of the run directory.
+    pub fn svg(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.join(name))
+            .unwrap_or_else(|e| panic!("{}: {e}", self.dir.join(name).display()))
+    }
+
     /// The text of a node's log (`logs/<name>.log`).
     pub fn log(&self, name: &str) -> String {
         std::fs::read_to_string(self.dir.join("logs").join(format!("{name}.log")))

@@ -28,6 +28,7 @@ fn lockstep_sim1_equals_in_process_simulation_and_is_reproducible() {
     assert!(diff < 1e-9, "largest difference {diff}");
     assert_eq!(s["steps"], 2000);
     assert_eq!(s["completed"], true);
+    check_recording(&a, &csv, 2000);
 
     let b = launch(
         "sim1_k4",
@@ -46,6 +47,75 @@ fn lockstep_sim1_equals_in_process_simulation_and_is_reproducible() {
     eprintln!(
         "e2e test sim1 + reproducibility: {:.1} s",
         t.elapsed().as_secs_f64()
+    );
+}
+
+/// The recording of a lockstep run of the paper's case (4 agents, 5 sensing edges, dof 2,
+/// markers every 10 steps): every topic once per step, log times in order on the grid, every
+/// odometry and command equal to the CSV, and the figures with one path per agent and edge.
+fn check_recording(run: &formation_e2e::Run, csv: &str, steps: u64) {
+    use formation_msgs::{AccelStamped, Odometry};
+    use formation_ros::bag::decode_cdr;
+    let (n, edges, dt_ns) = (4usize, 5usize, 10_000_000u64);
+    let msgs = run.mcap_messages();
+    let mut counts: std::collections::BTreeMap<&str, u64> = Default::default();
+    let (_, rows) = formation_e2e::parse_csv(csv);
+    let mut last = 0;
+    for (topic, t, data) in &msgs {
+        *counts.entry(topic.as_str()).or_default() += 1;
+        assert!(
+            *t >= last && t % dt_ns == 0,
+            "{topic}: log time {t} after {last}"
+        );
+        last = *t;
+        let k = (t / dt_ns) as usize;
+        let agent = |suffix: &str| {
+            topic
+                .strip_prefix("/agent_")
+                .and_then(|s| s.strip_suffix(suffix))
+                .map(|i| i.parse::<usize>().unwrap())
+        };
+        if let Some(i) = agent("/odom") {
+            let o: Odometry = decode_cdr(data).unwrap();
+            let row = &rows[k * n + i - 1];
+            assert_eq!(row[1] as usize, i);
+            let p = &o.pose.pose.position;
+            let v = &o.twist.twist.linear;
+            assert_eq!(
+                [p.x, p.y, v.x, v.y],
+                [row[2], row[3], row[4], row[5]],
+                "{topic} step {k}"
+            );
+        } else if let Some(i) = agent("/cmd_accel") {
+            let a: AccelStamped = decode_cdr(data).unwrap();
+            let row = &rows[k * n + i - 1];
+            assert_eq!(
+                [a.accel.linear.x, a.accel.linear.y],
+                [row[6], row[7]],
+                "{topic} step {k}"
+            );
+        }
+    }
+    let per_step = 3 + 2 * n + edges;
+    for (topic, c) in &counts {
+        let want = if *topic == "/formation/markers" {
+            steps / 10 + 1
+        } else {
+            steps + 1
+        };
+        assert_eq!(*c, want, "{topic}");
+    }
+    assert_eq!(counts.len(), per_step + 1, "{counts:?}");
+    let traj = run.svg("trajectories.svg");
+    assert_eq!(traj.matches(r#"<path class="agent""#).count(), n);
+    let errs = run.svg("formation_errors.svg");
+    assert_eq!(errs.matches(r#"<path class="edge""#).count(), edges);
+    let s = run.summary();
+    eprintln!(
+        "e2e recording: {} messages, {} bytes, {:.3} s writing",
+        msgs.len(),
+        s["recording"]["bytes"],
+        s["recording"]["write_seconds"].as_f64().unwrap_or(f64::NAN)
     );
 }
 
@@ -89,6 +159,7 @@ fn sim2_rejects_disturbances_and_returns_to_the_origin() {
     let diff = max_difference(&r.csv(), &reference_csv("sim2"));
     eprintln!("e2e sim2: max |DDS - in-process| = {diff:e}");
     assert!(diff < 1e-9, "{diff}");
+    check_recording(&r, &r.csv(), 6000);
     eprintln!("e2e test sim2: {:.1} s", t.elapsed().as_secs_f64());
 }
 
