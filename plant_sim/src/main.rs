@@ -508,6 +508,11 @@ async fn run() -> Result<()> {
         out.csv = Some(std::io::BufWriter::new(f));
         out.dir = Some(dir);
     }
+    // the recording's file is created before DDS starts, so a bad path fails at once
+    let recorder = match &out.dir {
+        Some(dir) if settings.boolean("record") => Some(Recorder::create(dir.join("run.mcap"))?),
+        _ => None,
+    };
 
     let env = DdsEnv::from_env()?;
     let ctx = create_context(&env)?;
@@ -530,9 +535,8 @@ async fn run() -> Result<()> {
     }
     let markers = rn.publisher::<MarkerArray>(topics::MARKERS, qos::VIEWER)?;
     let clock_pub = rn.publisher::<Clock>(topics::CLOCK, qos::CLOCK)?;
-    let bag = match &out.dir {
-        Some(dir) if settings.boolean("record") => {
-            let mut rec = Recorder::create(dir.join("run.mcap"))?;
+    let bag = match recorder {
+        Some(mut rec) => {
             let sensor = qos::data(realtime, true);
             let command = qos::data(realtime, false);
             let mut ch = Channels {
@@ -560,7 +564,7 @@ async fn run() -> Result<()> {
                 seconds: 0.0,
             })
         }
-        _ => None,
+        None => None,
     };
     let (tx, mut rx) = mpsc::unbounded_channel();
     for i in 0..n {

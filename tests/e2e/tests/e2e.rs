@@ -290,6 +290,11 @@ fn bad_config_gains_and_agent_index_are_refused_clearly() {
     let fp = fp.to_str().unwrap();
     let dims = dims.to_str().unwrap();
     let bad_cfg = bad_cfg.to_str().unwrap();
+    // an output directory where run.mcap cannot be created (a directory of that name)
+    let blocked = dir.join("blocked");
+    std::fs::create_dir_all(blocked.join("run.mcap")).unwrap();
+    let blocked = blocked.to_str().unwrap();
+    let blocked_mcap = format!("{blocked}/run.mcap");
     let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
         (
             "agent_node",
@@ -349,6 +354,11 @@ fn bad_config_gains_and_agent_index_are_refused_clearly() {
             vec!["nope", "sim1"],
         ),
         ("plant_sim", vec!["--bogus"], vec!["--bogus"]),
+        (
+            "plant_sim",
+            vec!["--config", cfg, "--out", blocked],
+            vec![&blocked_mcap, "cannot create"],
+        ),
         (
             "pilot_node",
             vec!["--ros-args", "-p", "scenaro:=sim1"],
@@ -492,6 +502,23 @@ fn launch_script_stops_everything_when_interrupted() {
     }
     let plant = std::fs::read_to_string(dir.join("logs/plant_sim.log")).unwrap();
     assert!(plant.contains("interrupted at step"), "{plant}");
+    // the recording and the figures were completed on the way out
+    let run = formation_e2e::Run {
+        dir: dir.clone(),
+        output: o,
+        seconds: 0.0,
+    };
+    let msgs = run.mcap_messages();
+    let summary = run.summary();
+    assert_eq!(summary["completed"], false);
+    assert_eq!(
+        summary["recording"]["messages"].as_u64(),
+        Some(msgs.len() as u64)
+    );
+    assert!(!msgs.is_empty());
+    for f in ["trajectories.svg", "formation_errors.svg", "positions.svg"] {
+        assert!(run.svg(f).trim_end().ends_with("</svg>"), "{f}");
+    }
     eprintln!("e2e test interrupted: {:.1} s", t.elapsed().as_secs_f64());
 }
 
