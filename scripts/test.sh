@@ -27,4 +27,6 @@ if [ -x tests/cdr_interop/run.sh ]; then
 fi
 echo "== DDS interop against Cyclone DDS (rmw_cyclonedds' DDS) in a private netns"
 bash tests/cyclone_interop/run.sh
+echo "== MCAP recording of a DDS run read back by the PyPI mcap readers (independent decoder)"
+bash tests/mcap_check/run.sh
 echo "== all tests passed"
