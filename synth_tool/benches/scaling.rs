@@ -3,11 +3,13 @@
 //! For each N and graph family (directed ring with random chords; random geometric graph), the
 //! weights are scaled so that the paper's initial controller G_r(s) stabilises every mode
 //! (largest decay over a grid of scalings), the initial region is `r = 3 max|z|` (the
-//! bandwidth LMI stays inactive), a flat disc through the dominant pole (`qc` far enough left
-//! that `sigma` is within 5 % of the dominant real part) with a 2 % margin, and the paper's
+//! bandwidth LMI stays inactive), the least flat decay disc through every pole that certifies
+//! half the initial decay (`qc = -1.07 r`, the paper's ratio, moved left by factors 1.5), and
+//! the paper's
 //! shaping (tighten rho) runs for 5 outer iterations of at most 4 CCL steps — the same
 //! budget for every row, so rows compare the cost of the SDPs. `modal` runs for every N;
-//! `full` up to `SCALING_FULL_MAX` agents (default 16). `SCALING_NS` overrides the list of N
+//! `full` runs one SDP (one CCL step) up to `SCALING_FULL_MAX` agents (default 8: at N = 8 its
+//! single block is 35×35 and one SDP takes tens of seconds). `SCALING_NS` overrides the list of N
 //! (comma separated). Run: `cargo bench -p synth_tool --bench scaling`.
 
 use std::time::Instant;
@@ -67,6 +69,38 @@ fn random_geometric(n: usize, seed: u64) -> DMatrix<f64> {
     }
 }
 
+/// A generous bandwidth bound `r = 3 max|z|` (its LMI stays inactive) and the least flat decay
+/// disc through every pole that certifies half the initial decay: `qc = -1.07 r` (the paper's
+/// ratio) moved left by factors 1.5 until `sigma = qc + rho <= dom / 2`. Returns the region and
+/// the number of moves (0 = the paper's ratio), or None for an unstable formation.
+fn start_region(poles: &[formation_core::C64]) -> Option<(Region, usize)> {
+    let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+    if !(dom < 0.0) {
+        return None;
+    }
+    let r = (3.0 * maxmod).max(1.0);
+    let through = |qc: f64| {
+        poles
+            .iter()
+            .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
+            .fold(0.0, f64::max)
+            + 0.01 * dom.abs()
+    };
+    let mut qc = -1.07 * r;
+    let mut moves = 0;
+    while qc + through(qc) > 0.5 * dom {
+        if moves > 40 {
+            return None;
+        }
+        qc *= 1.5;
+        moves += 1;
+    }
+    Region::new(r, qc, through(qc), "bench", "region")
+        .ok()
+        .map(|g| (g, moves))
+}
+
 fn main() {
     let ns: Vec<usize> = std::env::var("SCALING_NS")
         .ok()
@@ -75,7 +109,7 @@ fn main() {
     let full_max: usize = std::env::var("SCALING_FULL_MAX")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(16);
+        .unwrap_or(8);
     let init = formation_core::lti::controller_from_tf(
         &[-84.88, -86.5776, -35.6496],
         &[1.0, 10.20, 41.61, 0.0],
@@ -90,8 +124,9 @@ fn main() {
             ("ring+chords", ring_chords(n, 7 + n as u64)),
             ("random geometric", random_geometric(n, 11 + n as u64)),
         ] {
-            // scale the weights so the initial controller stabilises every mode, with the best decay
-            let mut best: Option<(f64, f64)> = None;
+            // scale the weights so the initial controller stabilises every mode with the least
+            // flat start region (then the best decay): flat discs make the SDPs ill-conditioned
+            let mut best: Option<(f64, usize, f64)> = None;
             for k in 0..121 {
                 let kappa = 10f64.powf(-2.0 + 4.0 * k as f64 / 120.0);
                 let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
@@ -101,31 +136,22 @@ fn main() {
                 let Ok(p) = m.formation_poles(&init) else {
                     continue;
                 };
+                let Some((_, flat)) = start_region(&p) else {
+                    continue;
+                };
                 let dom = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-                if dom < 0.0 && best.is_none_or(|b| dom < b.1) {
-                    best = Some((kappa, dom));
+                if best.is_none_or(|(_, bf, bd)| (flat, dom) < (bf, bd)) {
+                    best = Some((kappa, flat, dom));
                 }
             }
-            let Some((kappa, _)) = best else {
+            let Some((kappa, _, _)) = best else {
                 println!("| {gname} | {n} | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph | – |");
                 continue;
             };
             let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
             let model = FormationModel::new(&g).unwrap();
             let poles = model.formation_poles(&init).unwrap();
-            let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
-            // a generous bandwidth bound (so its LMI stays inactive) and a flat disc through the
-            // dominant pole (sigma within 5 % of it), as the refinement does
-            let r = (3.0 * maxmod).max(1.0);
-            let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-            let ymax2 = poles.iter().map(|z| z.im * z.im).fold(0.0, f64::max);
-            let qc = -(ymax2 / (0.1 * dom.abs())).clamp(1.07 * r, 100.0 * r);
-            let rho = poles
-                .iter()
-                .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
-                .fold(0.0, f64::max)
-                + 0.02 * dom.abs();
-            let region0 = Region::new(r, qc, rho, "bench", "region").unwrap();
+            let (region0, _) = start_region(&poles).expect("checked above");
             for form in [Formulation::Modal, Formulation::Full] {
                 if form == Formulation::Full && n > full_max {
                     continue;
@@ -137,11 +163,12 @@ fn main() {
                     formulation: form,
                     shaping: Shaping {
                         tighten: Tighten::Rho,
-                        step: 0.2 * region0.sigma().abs(),
+                        step: 0.1 * region0.sigma().abs(),
                         min_step: 1e-9,
                         grow: 1.0,
-                        max_iterations: 5,
-                        ccl_steps: 4,
+                        // full: one SDP (its cost per SDP is the point)
+                        max_iterations: if form == Formulation::Full { 1 } else { 5 },
+                        ccl_steps: if form == Formulation::Full { 1 } else { 4 },
                         min_damping: None,
                         target: None,
                     },
@@ -159,7 +186,17 @@ fn main() {
                     &init,
                     region0,
                     &mut Clarabel::default(),
-                    &mut |_| {},
+                    &mut |it| {
+                        eprintln!(
+                            "  [{gname} N={n} {form:?}] iteration {} {} sigma {:.4} steps {} t {:.1}s {:?}",
+                            it.iteration,
+                            if it.accepted { "accepted" } else { "rejected" },
+                            it.region[1] + it.region[2],
+                            it.ccl_steps,
+                            it.elapsed,
+                            it.solver_notes
+                        )
+                    },
                 );
                 let secs = t.elapsed().as_secs_f64();
                 match res {
