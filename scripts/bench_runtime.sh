@@ -1,0 +1,196 @@
+#!/usr/bin/env bash
+# Runtime benchmarks of the ROS 2 nodes, all inside a private network namespace (loopback only,
+# `tests/e2e/run.sh --netns`). Prints a Markdown table of medians over --repeats runs:
+#
+#   * raw DDS round trip: bench_probe ping/pong between two processes, AccelStamped with the
+#     command topics' QoS (lockstep and real-time profiles), p50/p99 over --samples samples;
+#   * lockstep steps/s (plant_sim's summary.json) for the paper's N=4 (one process per agent,
+#     scenario sim1) and for N=50 (config/bench_ring50.yaml, one agent process hosting all 50);
+#   * real-time loop latency p50/p99 (bench_probe rtlat: plant publishing the measurements of
+#     step k -> the agent's command of step k, seen by a third process; N=4, sim1);
+#   * CPU per agent: on-CPU time of the agent processes (/proc/PID/schedstat, read just before
+#     they are stopped) divided by agents and steps (lockstep) or wall time (real time).
+#
+#   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
+#                            [--samples N] [--out DIR] [--only rtt|lock4|lock50|rt]...
+#
+# Defaults: R=5, S4=2000, S50=1000, T=10, N=2000, out target/bench. Needs root (unshare -n).
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+REPEATS=5
+STEPS4=2000
+STEPS50=1000
+RT_SECONDS=10
+SAMPLES=2000
+OUT="$ROOT/target/bench"
+ONLY=()
+die() { echo "bench_runtime: $*" >&2; exit 2; }
+ARGS=("$@")
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --repeats) REPEATS="${2:?}"; shift 2 ;;
+        --steps4) STEPS4="${2:?}"; shift 2 ;;
+        --steps50) STEPS50="${2:?}"; shift 2 ;;
+        --rt-seconds) RT_SECONDS="${2:?}"; shift 2 ;;
+        --samples) SAMPLES="${2:?}"; shift 2 ;;
+        --out) OUT="${2:?}"; shift 2 ;;
+        --only) ONLY+=("${2:?}"); shift 2 ;;
+        -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        *) die "unknown argument \`$1\`" ;;
+    esac
+done
+want() { [ ${#ONLY[@]} -eq 0 ] && return 0; local o; for o in "${ONLY[@]}"; do [ "$o" = "$1" ] && return 0; done; return 1; }
+
+BIN="${FORMATION_BIN_DIR:-$ROOT/target/release}"
+if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
+    echo "bench_runtime: building (cargo build --release)" >&2
+    OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim \
+        -p formation_e2e --bin bench_probe || die "build failed"
+    exec "$ROOT/tests/e2e/run.sh" --netns "$0" "${ARGS[@]}"
+fi
+for b in plant_sim pilot_node agent_node bench_probe; do [ -x "$BIN/$b" ] || die "$BIN/$b missing"; done
+mkdir -p "$OUT"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+unset ROS_DOMAIN_ID
+
+median() { sort -g | awk '{a[NR]=$1} END{if(NR==0){print "n/a"} else if(NR%2){print a[(NR+1)/2]} else {print (a[NR/2]+a[NR/2+1])/2}}'; }
+range() { sort -g | awk 'NR==1{lo=$1} {hi=$1} END{if(NR) printf "%s-%s", lo, hi}'; }
+# on-CPU nanoseconds of a process
+cpu_ns() { awk '{print $1}' "/proc/$1/schedstat" 2>/dev/null || echo 0; }
+key() { awk -v k="$1" '$1==k{print $2}' "$2"; }
+json() { grep -o "\"$1\": *[-0-9.e+]*" "$2" | head -1 | sed 's/.*: *//'; }
+
+PIDS=()
+stop_all() {
+    local p
+    for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null; done
+    for p in "${PIDS[@]}"; do
+        for _ in $(seq 100); do kill -0 "$p" 2>/dev/null || break; sleep 0.05; done
+        kill -KILL "$p" 2>/dev/null
+        wait "$p" 2>/dev/null
+    done
+    PIDS=()
+}
+trap 'stop_all; exit 130' INT TERM
+
+# one formation run: config gains scenario steps per_process realtime(0/1) dir
+# leaves dir/summary.json, dir/cpu (agent on-CPU seconds), dir/rtlat (real time)
+run_formation() {
+    local config="$1" gains="$2" scenario="$3" steps="$4" k="$5" rt="$6" dir="$7"
+    rm -rf "$dir"; mkdir -p "$dir/logs"
+    local n dt mode=()
+    n=$(awk '/^weights:/{w=1;next} w&&/^[[:space:]]*-/{n++;next} w&&/^[^[:space:]#]/{exit} END{print n+0}' "$config")
+    dt=$(awk '/^sample_time:/{print $2}' "$config"); dt=${dt:-0.01}
+    [ "$rt" = 1 ] && mode=(--realtime)
+    local agents=() a=1 b
+    while [ $a -le "$n" ]; do
+        b=$((a + k - 1)); [ $b -gt "$n" ] && b=$n
+        "$BIN/agent_node" --config "$config" --gains "$gains" --agents "$a..$b" "${mode[@]}" >"$dir/logs/agents_$a-$b.log" 2>&1 &
+        agents+=($!); PIDS+=($!)
+        a=$((b + 1))
+    done
+    "$BIN/pilot_node" --config "$config" --scenario "$scenario" "${mode[@]}" >"$dir/logs/pilot.log" 2>&1 &
+    PIDS+=($!)
+    local probe=""
+    if [ "$rt" = 1 ]; then
+        "$BIN/bench_probe" rtlat "$config" >"$dir/rtlat" 2>"$dir/logs/rtlat.log" &
+        probe=$!
+    fi
+    local duration
+    duration=$(awk -v s="$steps" -v dt="$dt" 'BEGIN{printf "%.6f", s*dt}')
+    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" >"$dir/logs/plant_sim.log" 2>&1
+    local rc=$?
+    local total=0 p
+    for p in "${agents[@]}"; do total=$((total + $(cpu_ns "$p"))); done
+    echo "$total" | awk '{print $1/1e9}' >"$dir/cpu"
+    if [ -n "$probe" ]; then
+        kill -TERM "$probe"; wait "$probe" 2>/dev/null
+    fi
+    stop_all
+    if [ $rc -ne 0 ] || ! grep -q '"completed": true' "$dir/summary.json" 2>/dev/null; then
+        echo "bench_runtime: run in $dir failed (plant_sim status $rc):" >&2
+        tail -n 5 "$dir/logs/plant_sim.log" >&2
+        return 1
+    fi
+}
+
+ROWS=()
+row() { ROWS+=("| $1 | $2 | $3 | $4 |"); }
+met() { # value op target
+    awk -v v="$1" -v t="$3" -v op="$2" 'BEGIN{ if (v=="n/a") {print "n/a"; exit} ok = (op==">=") ? (v>=t) : (v<=t); print ok ? "yes" : "no" }'
+}
+
+if want rtt; then
+    for q in lockstep realtime; do
+        : >"$OUT/rtt_$q.p50"; : >"$OUT/rtt_$q.p99"
+        for r in $(seq "$REPEATS"); do
+            "$BIN/bench_probe" pong "$q" 2>/dev/null &
+            PIDS+=($!)
+            "$BIN/bench_probe" ping "$q" "$SAMPLES" >"$OUT/rtt_$q.$r" 2>&1
+            stop_all
+            key rtt_p50_us "$OUT/rtt_$q.$r" >>"$OUT/rtt_$q.p50"
+            key rtt_p99_us "$OUT/rtt_$q.$r" >>"$OUT/rtt_$q.p99"
+            echo "rtt $q run $r: p50 $(key rtt_p50_us "$OUT/rtt_$q.$r") us, p99 $(key rtt_p99_us "$OUT/rtt_$q.$r") us" >&2
+        done
+        row "raw DDS round trip, $q command QoS (2 processes, $SAMPLES samples)" "-" \
+            "p50 $(median <"$OUT/rtt_$q.p50") us, p99 $(median <"$OUT/rtt_$q.p99") us" \
+            "p50 $(range <"$OUT/rtt_$q.p50"), p99 $(range <"$OUT/rtt_$q.p99")"
+    done
+fi
+
+lockstep() { # label config gains scenario steps per_process agents target tag
+    local label="$1" config="$2" gains="$3" scenario="$4" steps="$5" k="$6" n="$7" target="$8" tag="$9"
+    : >"$OUT/$tag.sps"; : >"$OUT/$tag.cpu"
+    for r in $(seq "$REPEATS"); do
+        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 0 "$OUT/$tag.$r" || continue
+        local sps cpu
+        sps=$(json steps_per_second "$OUT/$tag.$r/summary.json")
+        cpu=$(awk -v c="$(cat "$OUT/$tag.$r/cpu")" -v n="$n" -v s="$steps" 'BEGIN{printf "%.1f", c*1e6/(n*s)}')
+        echo "$sps" >>"$OUT/$tag.sps"; echo "$cpu" >>"$OUT/$tag.cpu"
+        echo "$tag run $r: $sps steps/s, agent CPU $cpu us per agent-step" >&2
+    done
+    local m
+    m=$(median <"$OUT/$tag.sps")
+    row "$label steps/s" ">= $target" "$(printf '%.0f' "$m" 2>/dev/null || echo "$m") ($(met "$m" ">=" "$target"))" \
+        "$(range <"$OUT/$tag.sps" | awk -F- '{printf "%.0f-%.0f", $1, $2}')"
+    row "$label agent CPU per agent-step" "-" "$(median <"$OUT/$tag.cpu") us" "$(range <"$OUT/$tag.cpu")"
+}
+
+if want lock4; then
+    lockstep "lockstep N=4 (paper sim1, 4 agent processes, $STEPS4 steps)" config/paper_case.yaml \
+        config/gains_paper.yaml sim1 "$STEPS4" 1 4 2000 lock4
+fi
+if want lock50; then
+    lockstep "lockstep N=50 (bench_ring50, 1 agent process, $STEPS50 steps)" config/bench_ring50.yaml \
+        config/gains_paper.yaml bench "$STEPS50" 50 50 200 lock50
+fi
+if want rt; then
+    : >"$OUT/rt.p50"; : >"$OUT/rt.p99"; : >"$OUT/rt.set50"; : >"$OUT/rt.set99"; : >"$OUT/rt.cpu"
+    steps=$(awk -v t="$RT_SECONDS" 'BEGIN{printf "%d", t/0.01}')
+    for r in $(seq "$REPEATS"); do
+        run_formation config/paper_case.yaml config/gains_paper.yaml sim1 "$steps" 1 1 "$OUT/rt.$r" || continue
+        f="$OUT/rt.$r/rtlat"
+        key lat_p50_us "$f" >>"$OUT/rt.p50"; key lat_p99_us "$f" >>"$OUT/rt.p99"
+        key set_p50_us "$f" >>"$OUT/rt.set50"; key set_p99_us "$f" >>"$OUT/rt.set99"
+        wall=$(json wall_time_s "$OUT/rt.$r/summary.json")
+        awk -v c="$(cat "$OUT/rt.$r/cpu")" -v w="$wall" 'BEGIN{printf "%.2f\n", 100*c/(4*w)}' >>"$OUT/rt.cpu"
+        echo "rt run $r: latency p50 $(key lat_p50_us "$f") us, p99 $(key lat_p99_us "$f") us ($(key lat_samples "$f") samples)" >&2
+    done
+    p50=$(median <"$OUT/rt.p50"); p99=$(median <"$OUT/rt.p99")
+    ok=$(awk -v a="$p50" -v b="$p99" 'BEGIN{print (a<=2000 && b<=2000) ? "yes" : "no"}')
+    row "real time N=4 (sim1, 100 Hz, ${RT_SECONDS} s): plant publishes step k -> command k" "p50, p99 <= 2 ms" \
+        "p50 $p50 us, p99 $p99 us ($ok)" "p50 $(range <"$OUT/rt.p50"), p99 $(range <"$OUT/rt.p99")"
+    row "real time N=4: agent's last measurement of step k -> command k" "-" \
+        "p50 $(median <"$OUT/rt.set50") us, p99 $(median <"$OUT/rt.set99") us" \
+        "p50 $(range <"$OUT/rt.set50"), p99 $(range <"$OUT/rt.set99")"
+    row "real time N=4: agent CPU per agent" "-" "$(median <"$OUT/rt.cpu") % of one core" "$(range <"$OUT/rt.cpu")"
+fi
+
+echo
+echo "Machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'); load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "Command: scripts/bench_runtime.sh --repeats $REPEATS --steps4 $STEPS4 --steps50 $STEPS50 --rt-seconds $RT_SECONDS --samples $SAMPLES (medians of $REPEATS runs)"
+echo
+echo "| benchmark | target | median | range over runs |"
+echo "|---|---|---|---|"
+for r in "${ROWS[@]}"; do echo "$r"; done
