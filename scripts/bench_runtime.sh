@@ -8,11 +8,23 @@
 #     scenario sim1) and for N=50 (config/bench_ring50.yaml, one agent process hosting all 50);
 #   * real-time loop latency p50/p99 (bench_probe rtlat: plant publishing the measurements of
 #     step k -> the agent's command of step k, seen by a third process; N=4, sim1);
-#   * CPU per agent: on-CPU time of the agent processes (/proc/PID/schedstat, read just before
-#     they are stopped) divided by agents and steps (lockstep) or wall time (real time).
+#   * CPU per agent: on-CPU time of all threads of the agent processes
+#     (/proc/PID/task/*/schedstat) from the plant's first step to its exit, divided by agents
+#     and steps (lockstep) or by agents and wall time (real time).
+#
+# Protocol of one formation run: the agent processes start first; the pilot and the plant join
+# when every agent node exists plus --settle seconds (default 1); plant_sim's steps/s counts
+# from the moment every node answered step 0. So the figures are the stepping, not start-up or
+# discovery.
 #
 #   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
-#                            [--samples N] [--out DIR] [--only rtt|lock4|lock50|rt]...
+#                            [--samples N] [--settle S] [--out DIR]
+#                            [--only rtt|lock4|lock50|lock50np|rt]...
+#
+# lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
+# node's spinner 6 service readers and a /clock reader, and RustDDS matches every received
+# submessage against every reader of the participant). FORMATION_BIN_DIR=DIR benchmarks the
+# node binaries in DIR instead of target/release (no build).
 #
 # Defaults: R=5, S4=2000, S50=1000, T=10, N=2000, out target/bench. Needs root (unshare -n).
 set -uo pipefail
@@ -23,6 +35,7 @@ STEPS4=2000
 STEPS50=1000
 RT_SECONDS=10
 SAMPLES=2000
+SETTLE=1
 OUT="$ROOT/target/bench"
 ONLY=()
 die() { echo "bench_runtime: $*" >&2; exit 2; }
@@ -34,19 +47,22 @@ while [ $# -gt 0 ]; do
         --steps50) STEPS50="${2:?}"; shift 2 ;;
         --rt-seconds) RT_SECONDS="${2:?}"; shift 2 ;;
         --samples) SAMPLES="${2:?}"; shift 2 ;;
+        --settle) SETTLE="${2:?}"; shift 2 ;;
         --out) OUT="${2:?}"; shift 2 ;;
         --only) ONLY+=("${2:?}"); shift 2 ;;
-        -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,29p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument \`$1\`" ;;
     esac
 done
 want() { [ ${#ONLY[@]} -eq 0 ] && return 0; local o; for o in "${ONLY[@]}"; do [ "$o" = "$1" ] && return 0; done; return 1; }
 
 BIN="${FORMATION_BIN_DIR:-$ROOT/target/release}"
-if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
+if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ] && [ -z "${FORMATION_BIN_DIR:-}" ]; then
     echo "bench_runtime: building (cargo build --release)" >&2
     OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim \
         -p formation_e2e --bin bench_probe || die "build failed"
+fi
+if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
     exec "$ROOT/tests/e2e/run.sh" --netns "$0" "${ARGS[@]}"
 fi
 for b in plant_sim pilot_node agent_node bench_probe; do [ -x "$BIN/$b" ] || die "$BIN/$b missing"; done
@@ -56,8 +72,9 @@ unset ROS_DOMAIN_ID
 
 median() { sort -g | awk '{a[NR]=$1} END{if(NR==0){print "n/a"} else if(NR%2){print a[(NR+1)/2]} else {print (a[NR/2]+a[NR/2+1])/2}}'; }
 range() { sort -g | awk 'NR==1{lo=$1} {hi=$1} END{if(NR) printf "%s-%s", lo, hi}'; }
-# on-CPU nanoseconds of a process
-cpu_ns() { awk '{print $1}' "/proc/$1/schedstat" 2>/dev/null || echo 0; }
+# on-CPU nanoseconds of a process, all its threads
+cpu_ns() { cat /proc/"$1"/task/*/schedstat 2>/dev/null | awk '{s+=$1} END{printf "%.0f\n", s}'; }
+agents_cpu_ns() { local t=0 p; for p in "$@"; do t=$((t + $(cpu_ns "$p"))); done; echo "$t"; }
 key() { awk -v k="$1" '$1==k{print $2}' "$2"; }
 json() { grep -o "\"$1\": *[-0-9.e+]*" "$2" | head -1 | sed 's/.*: *//'; }
 
@@ -76,8 +93,8 @@ trap 'stop_all; exit 130' INT TERM
 
 # one formation run: config gains scenario steps per_process realtime(0/1) dir
 # leaves dir/summary.json, dir/cpu (agent on-CPU seconds), dir/rtlat (real time)
-run_formation() {
-    local config="$1" gains="$2" scenario="$3" steps="$4" k="$5" rt="$6" dir="$7"
+run_formation() { # ... [agent args]
+    local config="$1" gains="$2" scenario="$3" steps="$4" k="$5" rt="$6" dir="$7" extra="${8:-}"
     rm -rf "$dir"; mkdir -p "$dir/logs"
     local n dt mode=()
     n=$(awk '/^weights:/{w=1;next} w&&/^[[:space:]]*-/{n++;next} w&&/^[^[:space:]#]/{exit} END{print n+0}' "$config")
@@ -86,10 +103,20 @@ run_formation() {
     local agents=() a=1 b
     while [ $a -le "$n" ]; do
         b=$((a + k - 1)); [ $b -gt "$n" ] && b=$n
-        "$BIN/agent_node" --config "$config" --gains "$gains" --agents "$a..$b" "${mode[@]}" >"$dir/logs/agents_$a-$b.log" 2>&1 &
+        "$BIN/agent_node" --config "$config" --gains "$gains" --agents "$a..$b" "${mode[@]}" $extra >"$dir/logs/agents_$a-$b.log" 2>&1 &
         agents+=($!); PIDS+=($!)
         a=$((b + 1))
     done
+    # the pilot and the plant join once every agent node exists, plus SETTLE seconds: the
+    # benchmark measures the stepping, not the start-up (see the README: when they join while
+    # a 50-node process is still creating its entities, the ros_discovery_info updates of
+    # every entity are delivered and repaired to them for several seconds)
+    local t0=$SECONDS
+    while [ $((SECONDS - t0)) -lt 30 ]; do
+        [ "$(cat "$dir"/logs/agents_*.log | grep -c " of $n: neighbours")" -ge "$n" ] && break
+        sleep 0.05
+    done
+    sleep "$SETTLE"
     "$BIN/pilot_node" --config "$config" --scenario "$scenario" "${mode[@]}" >"$dir/logs/pilot.log" 2>&1 &
     PIDS+=($!)
     local probe=""
@@ -99,11 +126,30 @@ run_formation() {
     fi
     local duration
     duration=$(awk -v s="$steps" -v dt="$dt" 'BEGIN{printf "%.6f", s*dt}')
-    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" >"$dir/logs/plant_sim.log" 2>&1
+    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" >"$dir/logs/plant_sim.log" 2>&1 &
+    local plant=$!
+    PIDS+=($plant)
+    # CPU of the agent processes in the stepping phase only (not start-up and discovery): from
+    # the plant's "running" / "stepping on the wall clock" line to its exit
+    # and, every 0.25 s, "wall-time rows-of-trajectory.csv agent-CPU-ns" into dir/progress
+    local cpu0="" next=0 now
+    : >"$dir/progress"
+    while kill -0 "$plant" 2>/dev/null; do
+        if [ -z "$cpu0" ] && grep -q -e 'every node answered step 0' -e 'stepping on the wall clock' "$dir/logs/plant_sim.log"; then
+            cpu0=$(agents_cpu_ns "${agents[@]}")
+        fi
+        now=$(date +%s%N)
+        if [ -n "$cpu0" ] && [ "$now" -ge "$next" ]; then
+            echo "$now $(wc -l <"$dir/trajectory.csv" 2>/dev/null || echo 0) $(agents_cpu_ns "${agents[@]}")" >>"$dir/progress"
+            next=$((now + 250000000))
+        fi
+        sleep 0.05
+    done
+    wait "$plant"
     local rc=$?
-    local total=0 p
-    for p in "${agents[@]}"; do total=$((total + $(cpu_ns "$p"))); done
-    echo "$total" | awk '{print $1/1e9}' >"$dir/cpu"
+    local cpu1
+    cpu1=$(agents_cpu_ns "${agents[@]}")
+    awk -v a="${cpu0:-0}" -v b="$cpu1" 'BEGIN{print (b-a)/1e9}' >"$dir/cpu"
     if [ -n "$probe" ]; then
         kill -TERM "$probe"; wait "$probe" 2>/dev/null
     fi
@@ -113,6 +159,17 @@ run_formation() {
         tail -n 5 "$dir/logs/plant_sim.log" >&2
         return 1
     fi
+}
+
+# steady state of a run (dir, agents): steps/s and agent CPU us per agent-step over the second
+# half of its stepping, from dir/progress (trajectory.csv has one row per agent and step)
+steady() {
+    awk -v n="$2" '{t[NR]=$1; l[NR]=$2; c[NR]=$3} END{
+        if (NR < 4) { print "n/a n/a"; exit }
+        m = 1; while (t[m] < t[1] + (t[NR] - t[1]) / 2) m++
+        steps = (l[NR] - l[m]) / n; dt = (t[NR] - t[m]) / 1e9
+        if (steps <= 0 || dt <= 0) { print "n/a n/a"; exit }
+        printf "%.1f %.1f\n", steps / dt, (c[NR] - c[m]) / 1e3 / (steps * n) }' "$1/progress"
 }
 
 ROWS=()
@@ -139,22 +196,27 @@ if want rtt; then
     done
 fi
 
-lockstep() { # label config gains scenario steps per_process agents target tag
-    local label="$1" config="$2" gains="$3" scenario="$4" steps="$5" k="$6" n="$7" target="$8" tag="$9"
-    : >"$OUT/$tag.sps"; : >"$OUT/$tag.cpu"
+lockstep() { # label config gains scenario steps per_process agents target tag [agent args]
+    local label="$1" config="$2" gains="$3" scenario="$4" steps="$5" k="$6" n="$7" target="$8" tag="$9" extra="${10:-}"
+    : >"$OUT/$tag.sps"; : >"$OUT/$tag.cpu"; : >"$OUT/$tag.ss"; : >"$OUT/$tag.sscpu"
     for r in $(seq "$REPEATS"); do
-        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 0 "$OUT/$tag.$r" || continue
-        local sps cpu
+        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 0 "$OUT/$tag.$r" "$extra" || continue
+        local sps cpu ss
         sps=$(json steps_per_second "$OUT/$tag.$r/summary.json")
         cpu=$(awk -v c="$(cat "$OUT/$tag.$r/cpu")" -v n="$n" -v s="$steps" 'BEGIN{printf "%.1f", c*1e6/(n*s)}')
+        read -r ss sscpu < <(steady "$OUT/$tag.$r" "$n")
         echo "$sps" >>"$OUT/$tag.sps"; echo "$cpu" >>"$OUT/$tag.cpu"
-        echo "$tag run $r: $sps steps/s, agent CPU $cpu us per agent-step" >&2
+        echo "$ss" >>"$OUT/$tag.ss"; echo "$sscpu" >>"$OUT/$tag.sscpu"
+        echo "$tag run $r: $sps steps/s (second half $ss), agent CPU $cpu us per agent-step (second half $sscpu)" >&2
     done
-    local m
-    m=$(median <"$OUT/$tag.sps")
-    row "$label steps/s" ">= $target" "$(printf '%.0f' "$m" 2>/dev/null || echo "$m") ($(met "$m" ">=" "$target"))" \
+    local m s2
+    m=$(median <"$OUT/$tag.sps"); s2=$(median <"$OUT/$tag.ss")
+    row "$label: steps/s, whole run (plant summary)" ">= $target" "$(printf '%.0f' "$m" 2>/dev/null || echo "$m") ($(met "$m" ">=" "$target"))" \
         "$(range <"$OUT/$tag.sps" | awk -F- '{printf "%.0f-%.0f", $1, $2}')"
-    row "$label agent CPU per agent-step" "-" "$(median <"$OUT/$tag.cpu") us" "$(range <"$OUT/$tag.cpu")"
+    row "$label: steps/s, second half of the run" ">= $target" "$(printf '%.0f' "$s2" 2>/dev/null || echo "$s2") ($(met "$s2" ">=" "$target"))" \
+        "$(range <"$OUT/$tag.ss" | awk -F- '{printf "%.0f-%.0f", $1, $2}')"
+    row "$label: agent CPU per agent-step, whole run / second half" "-" \
+        "$(median <"$OUT/$tag.cpu") us / $(median <"$OUT/$tag.sscpu") us" "$(range <"$OUT/$tag.cpu") / $(range <"$OUT/$tag.sscpu")"
 }
 
 if want lock4; then
@@ -164,6 +226,11 @@ fi
 if want lock50; then
     lockstep "lockstep N=50 (bench_ring50, 1 agent process, $STEPS50 steps)" config/bench_ring50.yaml \
         config/gains_paper.yaml bench "$STEPS50" 50 50 200 lock50
+fi
+if want lock50np; then
+    lockstep "lockstep N=50, agents without parameter services (--parameter-services false)" \
+        config/bench_ring50.yaml config/gains_paper.yaml bench "$STEPS50" 50 50 200 lock50np \
+        "--parameter-services false"
 fi
 if want rt; then
     : >"$OUT/rt.p50"; : >"$OUT/rt.p99"; : >"$OUT/rt.set50"; : >"$OUT/rt.set99"; : >"$OUT/rt.cpu"

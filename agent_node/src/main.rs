@@ -15,7 +15,11 @@
 //! Bad input (unreadable sample, NaN/inf, stamp off the sample grid, wrong frame) is dropped,
 //! counted and logged (rate limited, to stderr and /rosout); it never reaches the controller.
 //! One process hosts any number of agents (`--agents 1..50`), one ROS 2 node each
-//! (`/agent_<i>`) on one DDS participant, or one (`--agent 3`).
+//! (`/agent_<i>`) on one DDS participant, or one (`--agent 3`). The process subscribes to
+//! `/formation/steering` once (on the node of its first agent) and hands every command to each
+//! hosted agent: per-agent readers of the same topic in one participant would make RustDDS
+//! decode and acknowledge every steering command once per agent
+//! (`formation_ros::node::forward_all`).
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -396,6 +400,8 @@ async fn run() -> Result<()> {
     let ctx = create_context(&env)?;
     let mut runs = Vec::new();
     let mut nodes = Vec::new();
+    let mut steering_sub = None;
+    let mut steering_txs = Vec::new();
     for ((agent, &i), (ns, name)) in agents.into_iter().zip(&numbers).zip(&identities) {
         let mut rn = RosNode::new(
             &ctx,
@@ -418,9 +424,14 @@ async fn run() -> Result<()> {
             )?;
             node::forward(sub, tx.clone(), move |r| Input::Measurement(j, r));
         }
-        let sub =
-            rn.subscription::<SteeringCommand>(topics::STEERING, qos::data(realtime, false))?;
-        node::forward(sub, tx, Input::Steering);
+        // the steering broadcast: one reader per process (on the first hosted agent's node),
+        // fanned out to every hosted agent below
+        if steering_sub.is_none() {
+            steering_sub = Some(
+                rn.subscription::<SteeringCommand>(topics::STEERING, qos::data(realtime, false))?,
+            );
+        }
+        steering_txs.push(tx);
         let publisher =
             rn.publisher::<AccelStamped>(&topics::cmd_accel(i), qos::data(realtime, false))?;
         if settings.boolean("parameter_services") {
@@ -457,6 +468,9 @@ async fn run() -> Result<()> {
         };
         runs.push((run, rx));
         nodes.push((rn, counters));
+    }
+    if let Some(sub) = steering_sub {
+        node::forward_all(sub, steering_txs, Input::Steering);
     }
     let steps: Vec<Arc<Mutex<u64>>> = numbers.iter().map(|_| Arc::new(Mutex::new(0))).collect();
     for ((mut run, mut rx), steps) in runs.into_iter().zip(steps.iter().cloned()) {

@@ -164,3 +164,34 @@ where
         }
     });
 }
+
+/// Like [`forward`], but every sample goes to every sender of `txs` (as `wrap(sample)` each):
+/// one DDS reader feeding several consumers of one process. Ends when every receiver is
+/// dropped.
+///
+/// Why: RustDDS dispatches each received DATA (and its piggybacked HEARTBEAT) to every matching
+/// reader of the participant, and every reliable reader answers each HEARTBEAT with its own
+/// ACKNACK. A process hosting K agents with one reader of `/formation/steering` each therefore
+/// handled, decoded and acknowledged each steering command K times; with one shared reader
+/// it does so once.
+pub fn forward_all<T, E, F>(
+    sub: Subscription<T>,
+    mut txs: Vec<tokio::sync::mpsc::UnboundedSender<E>>,
+    wrap: F,
+) where
+    T: RosMessage + Clone + Send + Sync + 'static,
+    E: Send + 'static,
+    F: Fn(std::result::Result<T, String>) -> E + Send + 'static,
+{
+    tokio::spawn(async move {
+        let stream = sub.async_stream();
+        futures::pin_mut!(stream);
+        while let Some(r) = stream.next().await {
+            let r = r.map(|(m, _info)| m).map_err(|e| e.to_string());
+            txs.retain(|tx| tx.send(wrap(r.clone())).is_ok());
+            if txs.is_empty() {
+                break;
+            }
+        }
+    });
+}
