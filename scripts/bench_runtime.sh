@@ -26,13 +26,13 @@
 # submessage against every reader of the participant). FORMATION_BIN_DIR=DIR benchmarks the
 # node binaries in DIR instead of target/release (no build).
 #
-# Defaults: R=5, S4=2000, S50=1000, T=10, N=2000, out target/bench. Needs root (unshare -n).
+# Defaults: R=5, S4=2000, S50=2500, T=10, N=2000, out target/bench. Needs root (unshare -n).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 REPEATS=5
 STEPS4=2000
-STEPS50=1000
+STEPS50=2500
 RT_SECONDS=10
 SAMPLES=2000
 SETTLE=1
@@ -135,7 +135,7 @@ run_formation() { # ... [agent args]
     local cpu0="" next=0 now
     : >"$dir/progress"
     while kill -0 "$plant" 2>/dev/null; do
-        if [ -z "$cpu0" ] && grep -q -e 'every node answered step 0' -e 'stepping on the wall clock' "$dir/logs/plant_sim.log"; then
+        if [ -z "$cpu0" ] && grep -q -e 'every node answered step 0' -e 'stepping on the wall clock' "$dir/logs/plant_sim.log" 2>/dev/null; then
             cpu0=$(agents_cpu_ns "${agents[@]}")
         fi
         now=$(date +%s%N)
