@@ -1,0 +1,263 @@
+#!/usr/bin/env bash
+# Runtime benchmarks of the ROS 2 nodes, all inside a private network namespace (loopback only,
+# `tests/e2e/run.sh --netns`). Prints a Markdown table of medians over --repeats runs:
+#
+#   * raw DDS round trip: bench_probe ping/pong between two processes, AccelStamped with the
+#     command topics' QoS (lockstep and real-time profiles), p50/p99 over --samples samples;
+#   * lockstep steps/s (plant_sim's summary.json) for the paper's N=4 (one process per agent,
+#     scenario sim1) and for N=50 (config/bench_ring50.yaml, one agent process hosting all 50);
+#   * real-time loop latency p50/p99 (bench_probe rtlat: plant publishing the measurements of
+#     step k -> the agent's command of step k, seen by a third process; N=4, sim1);
+#   * CPU per agent: on-CPU time of all threads of the agent processes
+#     (/proc/PID/task/*/schedstat) from the plant's first step to its exit, divided by agents
+#     and steps (lockstep) or by agents and wall time (real time).
+#
+# Protocol of one formation run: the agent processes start first; the pilot and the plant join
+# when every agent node exists plus --settle seconds (default 1); plant_sim's steps/s counts
+# from the moment every node answered step 0. So the figures are the stepping, not start-up or
+# discovery.
+#
+#   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
+#                            [--samples N] [--settle S] [--out DIR]
+#                            [--only rtt|lock4|lock50|lock50np|rt]...
+#
+# lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
+# node's spinner 6 service readers and a /clock reader, and RustDDS matches every received
+# submessage against every reader of the participant). FORMATION_BIN_DIR=DIR benchmarks the
+# node binaries in DIR instead of target/release (no build).
+#
+# Defaults: R=5, S4=2000, S50=2500, T=10, N=2000, out target/bench. Needs root (unshare -n).
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+REPEATS=5
+STEPS4=2000
+STEPS50=2500
+RT_SECONDS=10
+SAMPLES=2000
+SETTLE=1
+OUT="$ROOT/target/bench"
+ONLY=()
+die() { echo "bench_runtime: $*" >&2; exit 2; }
+ARGS=("$@")
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --repeats) REPEATS="${2:?}"; shift 2 ;;
+        --steps4) STEPS4="${2:?}"; shift 2 ;;
+        --steps50) STEPS50="${2:?}"; shift 2 ;;
+        --rt-seconds) RT_SECONDS="${2:?}"; shift 2 ;;
+        --samples) SAMPLES="${2:?}"; shift 2 ;;
+        --settle) SETTLE="${2:?}"; shift 2 ;;
+        --out) OUT="${2:?}"; shift 2 ;;
+        --only) ONLY+=("${2:?}"); shift 2 ;;
+        -h|--help) sed -n '2,29p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        *) die "unknown argument \`$1\`" ;;
+    esac
+done
+want() { [ ${#ONLY[@]} -eq 0 ] && return 0; local o; for o in "${ONLY[@]}"; do [ "$o" = "$1" ] && return 0; done; return 1; }
+
+BIN="${FORMATION_BIN_DIR:-$ROOT/target/release}"
+if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ] && [ -z "${FORMATION_BIN_DIR:-}" ]; then
+    echo "bench_runtime: building (cargo build --release)" >&2
+    OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim \
+        -p formation_e2e --bin bench_probe || die "build failed"
+fi
+if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
+    exec "$ROOT/tests/e2e/run.sh" --netns "$0" "${ARGS[@]}"
+fi
+for b in plant_sim pilot_node agent_node bench_probe; do [ -x "$BIN/$b" ] || die "$BIN/$b missing"; done
+mkdir -p "$OUT"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+unset ROS_DOMAIN_ID
+
+median() { sort -g | awk '{a[NR]=$1} END{if(NR==0){print "n/a"} else if(NR%2){print a[(NR+1)/2]} else {print (a[NR/2]+a[NR/2+1])/2}}'; }
+range() { sort -g | awk 'NR==1{lo=$1} {hi=$1} END{if(NR) printf "%s-%s", lo, hi}'; }
+# on-CPU nanoseconds of a process, all its threads
+cpu_ns() { cat /proc/"$1"/task/*/schedstat 2>/dev/null | awk '{s+=$1} END{printf "%.0f\n", s}'; }
+agents_cpu_ns() { local t=0 p; for p in "$@"; do t=$((t + $(cpu_ns "$p"))); done; echo "$t"; }
+key() { awk -v k="$1" '$1==k{print $2}' "$2"; }
+json() { grep -o "\"$1\": *[-0-9.e+]*" "$2" | head -1 | sed 's/.*: *//'; }
+
+PIDS=()
+stop_all() {
+    local p
+    for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null; done
+    for p in "${PIDS[@]}"; do
+        for _ in $(seq 100); do kill -0 "$p" 2>/dev/null || break; sleep 0.05; done
+        kill -KILL "$p" 2>/dev/null
+        wait "$p" 2>/dev/null
+    done
+    PIDS=()
+}
+trap 'stop_all; exit 130' INT TERM
+
+# one formation run: config gains scenario steps per_process realtime(0/1) dir
+# leaves dir/summary.json, dir/cpu (agent on-CPU seconds), dir/rtlat (real time)
+run_formation() { # ... [agent args]
+    local config="$1" gains="$2" scenario="$3" steps="$4" k="$5" rt="$6" dir="$7" extra="${8:-}"
+    rm -rf "$dir"; mkdir -p "$dir/logs"
+    local n dt mode=()
+    n=$(awk '/^weights:/{w=1;next} w&&/^[[:space:]]*-/{n++;next} w&&/^[^[:space:]#]/{exit} END{print n+0}' "$config")
+    dt=$(awk '/^sample_time:/{print $2}' "$config"); dt=${dt:-0.01}
+    [ "$rt" = 1 ] && mode=(--realtime)
+    local agents=() a=1 b
+    while [ $a -le "$n" ]; do
+        b=$((a + k - 1)); [ $b -gt "$n" ] && b=$n
+        "$BIN/agent_node" --config "$config" --gains "$gains" --agents "$a..$b" "${mode[@]}" $extra >"$dir/logs/agents_$a-$b.log" 2>&1 &
+        agents+=($!); PIDS+=($!)
+        a=$((b + 1))
+    done
+    # the pilot and the plant join once every agent node exists, plus SETTLE seconds: the
+    # benchmark measures the stepping, not the start-up (see the README: when they join while
+    # a 50-node process is still creating its entities, the ros_discovery_info updates of
+    # every entity are delivered and repaired to them for several seconds)
+    local t0=$SECONDS
+    while [ $((SECONDS - t0)) -lt 30 ]; do
+        [ "$(cat "$dir"/logs/agents_*.log | grep -c " of $n: neighbours")" -ge "$n" ] && break
+        sleep 0.05
+    done
+    sleep "$SETTLE"
+    "$BIN/pilot_node" --config "$config" --scenario "$scenario" "${mode[@]}" >"$dir/logs/pilot.log" 2>&1 &
+    PIDS+=($!)
+    local probe=""
+    if [ "$rt" = 1 ]; then
+        "$BIN/bench_probe" rtlat "$config" >"$dir/rtlat" 2>"$dir/logs/rtlat.log" &
+        probe=$!
+    fi
+    local duration
+    duration=$(awk -v s="$steps" -v dt="$dt" 'BEGIN{printf "%.6f", s*dt}')
+    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" >"$dir/logs/plant_sim.log" 2>&1 &
+    local plant=$!
+    PIDS+=($plant)
+    # CPU of the agent processes in the stepping phase only (not start-up and discovery): from
+    # the plant's "running" / "stepping on the wall clock" line to its exit
+    # and, every 0.25 s, "wall-time rows-of-trajectory.csv agent-CPU-ns" into dir/progress
+    local cpu0="" next=0 now
+    : >"$dir/progress"
+    while kill -0 "$plant" 2>/dev/null; do
+        if [ -z "$cpu0" ] && grep -q -e 'every node answered step 0' -e 'stepping on the wall clock' "$dir/logs/plant_sim.log" 2>/dev/null; then
+            cpu0=$(agents_cpu_ns "${agents[@]}")
+        fi
+        now=$(date +%s%N)
+        if [ -n "$cpu0" ] && [ "$now" -ge "$next" ]; then
+            echo "$now $(wc -l <"$dir/trajectory.csv" 2>/dev/null || echo 0) $(agents_cpu_ns "${agents[@]}")" >>"$dir/progress"
+            next=$((now + 250000000))
+        fi
+        sleep 0.05
+    done
+    wait "$plant"
+    local rc=$?
+    local cpu1
+    cpu1=$(agents_cpu_ns "${agents[@]}")
+    awk -v a="${cpu0:-0}" -v b="$cpu1" 'BEGIN{print (b-a)/1e9}' >"$dir/cpu"
+    if [ -n "$probe" ]; then
+        kill -TERM "$probe"; wait "$probe" 2>/dev/null
+    fi
+    stop_all
+    if [ $rc -ne 0 ] || ! grep -q '"completed": true' "$dir/summary.json" 2>/dev/null; then
+        echo "bench_runtime: run in $dir failed (plant_sim status $rc):" >&2
+        tail -n 5 "$dir/logs/plant_sim.log" >&2
+        return 1
+    fi
+}
+
+# steady state of a run (dir, agents): steps/s and agent CPU us per agent-step over the second
+# half of its stepping, from dir/progress (trajectory.csv has one row per agent and step)
+steady() {
+    awk -v n="$2" '{t[NR]=$1; l[NR]=$2; c[NR]=$3} END{
+        if (NR < 4) { print "n/a n/a"; exit }
+        m = 1; while (t[m] < t[1] + (t[NR] - t[1]) / 2) m++
+        steps = (l[NR] - l[m]) / n; dt = (t[NR] - t[m]) / 1e9
+        if (steps <= 0 || dt <= 0) { print "n/a n/a"; exit }
+        printf "%.1f %.1f\n", steps / dt, (c[NR] - c[m]) / 1e3 / (steps * n) }' "$1/progress"
+}
+
+ROWS=()
+row() { ROWS+=("| $1 | $2 | $3 | $4 |"); }
+met() { # value op target
+    awk -v v="$1" -v t="$3" -v op="$2" 'BEGIN{ if (v=="n/a") {print "n/a"; exit} ok = (op==">=") ? (v>=t) : (v<=t); print ok ? "yes" : "no" }'
+}
+
+if want rtt; then
+    for q in lockstep realtime; do
+        : >"$OUT/rtt_$q.p50"; : >"$OUT/rtt_$q.p99"
+        for r in $(seq "$REPEATS"); do
+            "$BIN/bench_probe" pong "$q" 2>/dev/null &
+            PIDS+=($!)
+            "$BIN/bench_probe" ping "$q" "$SAMPLES" >"$OUT/rtt_$q.$r" 2>&1
+            stop_all
+            key rtt_p50_us "$OUT/rtt_$q.$r" >>"$OUT/rtt_$q.p50"
+            key rtt_p99_us "$OUT/rtt_$q.$r" >>"$OUT/rtt_$q.p99"
+            echo "rtt $q run $r: p50 $(key rtt_p50_us "$OUT/rtt_$q.$r") us, p99 $(key rtt_p99_us "$OUT/rtt_$q.$r") us" >&2
+        done
+        row "raw DDS round trip, $q command QoS (2 processes, $SAMPLES samples)" "-" \
+            "p50 $(median <"$OUT/rtt_$q.p50") us, p99 $(median <"$OUT/rtt_$q.p99") us" \
+            "p50 $(range <"$OUT/rtt_$q.p50"), p99 $(range <"$OUT/rtt_$q.p99")"
+    done
+fi
+
+lockstep() { # label config gains scenario steps per_process agents target tag [agent args]
+    local label="$1" config="$2" gains="$3" scenario="$4" steps="$5" k="$6" n="$7" target="$8" tag="$9" extra="${10:-}"
+    : >"$OUT/$tag.sps"; : >"$OUT/$tag.cpu"; : >"$OUT/$tag.ss"; : >"$OUT/$tag.sscpu"
+    for r in $(seq "$REPEATS"); do
+        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 0 "$OUT/$tag.$r" "$extra" || continue
+        local sps cpu ss
+        sps=$(json steps_per_second "$OUT/$tag.$r/summary.json")
+        cpu=$(awk -v c="$(cat "$OUT/$tag.$r/cpu")" -v n="$n" -v s="$steps" 'BEGIN{printf "%.1f", c*1e6/(n*s)}')
+        read -r ss sscpu < <(steady "$OUT/$tag.$r" "$n")
+        echo "$sps" >>"$OUT/$tag.sps"; echo "$cpu" >>"$OUT/$tag.cpu"
+        echo "$ss" >>"$OUT/$tag.ss"; echo "$sscpu" >>"$OUT/$tag.sscpu"
+        echo "$tag run $r: $sps steps/s (second half $ss), agent CPU $cpu us per agent-step (second half $sscpu)" >&2
+    done
+    local m s2
+    m=$(median <"$OUT/$tag.sps"); s2=$(median <"$OUT/$tag.ss")
+    row "$label: steps/s, whole run (plant summary)" ">= $target" "$(printf '%.0f' "$m" 2>/dev/null || echo "$m") ($(met "$m" ">=" "$target"))" \
+        "$(range <"$OUT/$tag.sps" | awk -F- '{printf "%.0f-%.0f", $1, $2}')"
+    row "$label: steps/s, second half of the run" ">= $target" "$(printf '%.0f' "$s2" 2>/dev/null || echo "$s2") ($(met "$s2" ">=" "$target"))" \
+        "$(range <"$OUT/$tag.ss" | awk -F- '{printf "%.0f-%.0f", $1, $2}')"
+    row "$label: agent CPU per agent-step, whole run / second half" "-" \
+        "$(median <"$OUT/$tag.cpu") us / $(median <"$OUT/$tag.sscpu") us" "$(range <"$OUT/$tag.cpu") / $(range <"$OUT/$tag.sscpu")"
+}
+
+if want lock4; then
+    lockstep "lockstep N=4 (paper sim1, 4 agent processes, $STEPS4 steps)" config/paper_case.yaml \
+        config/gains_paper.yaml sim1 "$STEPS4" 1 4 2000 lock4
+fi
+if want lock50; then
+    lockstep "lockstep N=50 (bench_ring50, 1 agent process, $STEPS50 steps)" config/bench_ring50.yaml \
+        config/gains_paper.yaml bench "$STEPS50" 50 50 200 lock50
+fi
+if want lock50np; then
+    lockstep "lockstep N=50, agents without parameter services (--parameter-services false)" \
+        config/bench_ring50.yaml config/gains_paper.yaml bench "$STEPS50" 50 50 200 lock50np \
+        "--parameter-services false"
+fi
+if want rt; then
+    : >"$OUT/rt.p50"; : >"$OUT/rt.p99"; : >"$OUT/rt.set50"; : >"$OUT/rt.set99"; : >"$OUT/rt.cpu"
+    steps=$(awk -v t="$RT_SECONDS" 'BEGIN{printf "%d", t/0.01}')
+    for r in $(seq "$REPEATS"); do
+        run_formation config/paper_case.yaml config/gains_paper.yaml sim1 "$steps" 1 1 "$OUT/rt.$r" || continue
+        f="$OUT/rt.$r/rtlat"
+        key lat_p50_us "$f" >>"$OUT/rt.p50"; key lat_p99_us "$f" >>"$OUT/rt.p99"
+        key set_p50_us "$f" >>"$OUT/rt.set50"; key set_p99_us "$f" >>"$OUT/rt.set99"
+        wall=$(json wall_time_s "$OUT/rt.$r/summary.json")
+        awk -v c="$(cat "$OUT/rt.$r/cpu")" -v w="$wall" 'BEGIN{printf "%.2f\n", 100*c/(4*w)}' >>"$OUT/rt.cpu"
+        echo "rt run $r: latency p50 $(key lat_p50_us "$f") us, p99 $(key lat_p99_us "$f") us ($(key lat_samples "$f") samples)" >&2
+    done
+    p50=$(median <"$OUT/rt.p50"); p99=$(median <"$OUT/rt.p99")
+    ok=$(awk -v a="$p50" -v b="$p99" 'BEGIN{print (a<=2000 && b<=2000) ? "yes" : "no"}')
+    row "real time N=4 (sim1, 100 Hz, ${RT_SECONDS} s): plant publishes step k -> command k" "p50, p99 <= 2 ms" \
+        "p50 $p50 us, p99 $p99 us ($ok)" "p50 $(range <"$OUT/rt.p50"), p99 $(range <"$OUT/rt.p99")"
+    row "real time N=4: agent's last measurement of step k -> command k" "-" \
+        "p50 $(median <"$OUT/rt.set50") us, p99 $(median <"$OUT/rt.set99") us" \
+        "p50 $(range <"$OUT/rt.set50"), p99 $(range <"$OUT/rt.set99")"
+    row "real time N=4: agent CPU per agent" "-" "$(median <"$OUT/rt.cpu") % of one core" "$(range <"$OUT/rt.cpu")"
+fi
+
+echo
+echo "Machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'); load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "Command: scripts/bench_runtime.sh --repeats $REPEATS --steps4 $STEPS4 --steps50 $STEPS50 --rt-seconds $RT_SECONDS --samples $SAMPLES (medians of $REPEATS runs)"
+echo
+echo "| benchmark | target | median | range over runs |"
+echo "|---|---|---|---|"
+for r in "${ROWS[@]}"; do echo "$r"; done
