@@ -76,7 +76,7 @@ fn random_geometric(n: usize, seed: u64) -> DMatrix<f64> {
 fn start_region(poles: &[formation_core::C64]) -> Option<(Region, usize)> {
     let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
     let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-    if !(dom < 0.0) {
+    if dom.is_nan() || dom >= 0.0 {
         return None;
     }
     let r = (3.0 * maxmod).max(1.0);
