@@ -184,6 +184,10 @@ pub struct RawShaping {
     /// Stop once the tightened quantity reaches this value.
     #[serde(default)]
     pub target: Option<f64>,
+    /// Extrapolate along each CCL step (`theta + a (theta - theta_prev)`, a = 1, 2, 4, 8) and
+    /// accept the first that passes the pole test; `false` is plain CCL as in the paper.
+    #[serde(default = "yes")]
+    pub extrapolate: bool,
 }
 
 fn default_min_step() -> f64 {
@@ -412,6 +416,8 @@ pub struct Shaping {
     pub min_damping: Option<f64>,
     /// Stop value.
     pub target: Option<f64>,
+    /// Extrapolate along CCL steps (see [`RawShaping::extrapolate`]).
+    pub extrapolate: bool,
 }
 
 /// Validated refinement settings.
@@ -979,6 +985,7 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
             ccl_steps: sh.ccl_steps,
             min_damping: sh.min_damping,
             target: sh.target,
+            extrapolate: sh.extrapolate,
         },
         refine,
         check_dt,

@@ -1,12 +1,13 @@
 //! Scaling of the synthesis with the number of agents: prints a Markdown table.
 //!
-//! For each N and graph family (directed ring with random chords; random geometric graph), the
+//! For each N and graph family (directed ring with 2, 4, 8, ... random chords per agent; random
+//! geometric graph with its radius widened by 1.3, 1.3^2, ...: the sparsest on which the
+//! paper's initial controller stabilises every mode for some scaling of the weights), the
 //! weights are scaled so that the paper's initial controller G_r(s) stabilises every mode
-//! (largest decay over a grid of scalings), the initial region is `r = 3 max|z|` (the
+//! (least flat start region, then largest decay, over a grid of scalings), the initial region is `r = 3 max|z|` (the
 //! bandwidth LMI stays inactive), the least flat decay disc through every pole that certifies
 //! half the initial decay (`qc = -1.07 r`, the paper's ratio, moved left by factors 1.5), and
-//! the paper's
-//! shaping (tighten rho) runs for 5 outer iterations of at most 4 CCL steps — the same
+//! the paper's shaping (tighten rho) runs for 5 outer iterations of at most 4 CCL steps — the same
 //! budget for every row, so rows compare the cost of the SDPs. `modal` runs for every N;
 //! `full` runs one SDP (one CCL step) up to `SCALING_FULL_MAX` agents (default 8: at N = 8 its
 //! single block is 35×35 and one SDP takes tens of seconds). `SCALING_NS` overrides the list of N
@@ -34,12 +35,13 @@ impl Rng {
     }
 }
 
-fn ring_chords(n: usize, seed: u64) -> DMatrix<f64> {
+/// Directed ring (agent i measures i + 1) plus `chords` random directed chords per agent.
+fn ring_chords(n: usize, seed: u64, chords: usize) -> DMatrix<f64> {
     let mut rng = Rng(seed);
     let mut w = DMatrix::zeros(n, n);
     for i in 0..n {
         w[(i, (i + 1) % n)] = 1.0;
-        for _ in 0..2 {
+        for _ in 0..chords {
             let j = (rng.next() % n as u64) as usize;
             if j != i {
                 w[(i, j)] = 0.5;
@@ -49,10 +51,12 @@ fn ring_chords(n: usize, seed: u64) -> DMatrix<f64> {
     w
 }
 
-fn random_geometric(n: usize, seed: u64) -> DMatrix<f64> {
+/// Random geometric graph in the unit square: agents within `radius` measure each other, with
+/// `radius = sqrt(2.5 ln N / N) * widen` (grown further until a spanning tree exists).
+fn random_geometric(n: usize, seed: u64, widen: f64) -> DMatrix<f64> {
     let mut rng = Rng(seed);
     let pts: Vec<(f64, f64)> = (0..n).map(|_| (rng.unit(), rng.unit())).collect();
-    let mut radius = (2.5 * (n as f64).ln() / n as f64).sqrt();
+    let mut radius = (2.5 * (n as f64).ln() / n as f64).sqrt() * widen;
     loop {
         let w = DMatrix::from_fn(n, n, |i, j| {
             let d = ((pts[i].0 - pts[j].0).powi(2) + (pts[i].1 - pts[j].1).powi(2)).sqrt();
@@ -101,6 +105,30 @@ fn start_region(poles: &[formation_core::C64]) -> Option<(Region, usize)> {
         .map(|g| (g, moves))
 }
 
+/// The scaling of the weights for which `init` stabilises every mode with the least flat start
+/// region (then the best decay): flat discs make the SDPs ill-conditioned.
+fn best_scaling(w0: &DMatrix<f64>, init: &formation_core::Controller) -> Option<f64> {
+    let mut best: Option<(f64, usize, f64)> = None;
+    for k in 0..121 {
+        let kappa = 10f64.powf(-2.0 + 4.0 * k as f64 / 120.0);
+        let g = SensingGraph::new(w0 * kappa, "bench").ok()?;
+        let Ok(m) = FormationModel::new(&g) else {
+            continue;
+        };
+        let Ok(p) = m.formation_poles(init) else {
+            continue;
+        };
+        let Some((_, flat)) = start_region(&p) else {
+            continue;
+        };
+        let dom = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+        if best.is_none_or(|(_, bf, bd)| (flat, dom) < (bf, bd)) {
+            best = Some((kappa, flat, dom));
+        }
+    }
+    best.map(|b| b.0)
+}
+
 fn main() {
     let ns: Vec<usize> = std::env::var("SCALING_NS")
         .ok()
@@ -117,37 +145,29 @@ fn main() {
     )
     .unwrap();
     let space = ParamSpace::new(1, 3, true);
-    println!("| graph | N | modes | formulation | SDP variables | PSD cones | SDPs | s per SDP | accepted | sigma start -> end | total s |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| graph | N | edges | modes | formulation | SDP variables | PSD cones | SDPs | s per SDP | accepted | sigma start -> end | total s |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &n in &ns {
-        for (gname, w0) in [
-            ("ring+chords", ring_chords(n, 7 + n as u64)),
-            ("random geometric", random_geometric(n, 11 + n as u64)),
-        ] {
-            // scale the weights so the initial controller stabilises every mode with the least
-            // flat start region (then the best decay): flat discs make the SDPs ill-conditioned
-            let mut best: Option<(f64, usize, f64)> = None;
-            for k in 0..121 {
-                let kappa = 10f64.powf(-2.0 + 4.0 * k as f64 / 120.0);
-                let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
-                let Ok(m) = FormationModel::new(&g) else {
-                    continue;
+        for gname in ["ring+chords", "random geometric"] {
+            // the sparsest graph of the family (fewest chords, smallest radius) on which the
+            // initial controller stabilises every mode for some scaling of the weights
+            let mut found = None;
+            for level in 0..6 {
+                let w0 = if gname == "ring+chords" {
+                    ring_chords(n, 7 + n as u64, 2 << level)
+                } else {
+                    random_geometric(n, 11 + n as u64, 1.3f64.powi(level))
                 };
-                let Ok(p) = m.formation_poles(&init) else {
-                    continue;
-                };
-                let Some((_, flat)) = start_region(&p) else {
-                    continue;
-                };
-                let dom = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-                if best.is_none_or(|(_, bf, bd)| (flat, dom) < (bf, bd)) {
-                    best = Some((kappa, flat, dom));
+                if let Some(k) = best_scaling(&w0, &init) {
+                    found = Some((w0, k));
+                    break;
                 }
             }
-            let Some((kappa, _, _)) = best else {
-                println!("| {gname} | {n} | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph | – |");
+            let Some((w0, kappa)) = found else {
+                println!("| {gname} | {n} | – | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph (up to 64 chords / radius x3.7) | – |");
                 continue;
             };
+            let edges = w0.iter().filter(|x| **x > 0.0).count();
             let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
             let model = FormationModel::new(&g).unwrap();
             let poles = model.formation_poles(&init).unwrap();
@@ -171,6 +191,7 @@ fn main() {
                         ccl_steps: if form == Formulation::Full { 1 } else { 4 },
                         min_damping: None,
                         target: None,
+                        extrapolate: true,
                     },
                     refine: None,
                     check_dt: 0.01,
@@ -203,7 +224,7 @@ fn main() {
                     Ok(res) => {
                         let s = &res.stats;
                         println!(
-                            "| {gname} | {n} | {} | {} | {} | {} | {} | {:.3} | {} | {:.4} -> {:.4} | {:.2} |",
+                            "| {gname} | {n} | {edges} | {} | {} | {} | {} | {} | {:.3} | {} | {:.4} -> {:.4} | {:.2} |",
                             model.modes.len(),
                             if form == Formulation::Modal { "modal" } else { "full" },
                             s.sdp_size.0,
@@ -216,7 +237,7 @@ fn main() {
                             secs
                         );
                     }
-                    Err(e) => println!("| {gname} | {n} | {} | {form:?} | – | – | – | – | – | error: {e} | {secs:.2} |", model.modes.len()),
+                    Err(e) => println!("| {gname} | {n} | {edges} | {} | {form:?} | – | – | – | – | – | error: {e} | {secs:.2} |", model.modes.len()),
                 }
             }
         }

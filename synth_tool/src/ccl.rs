@@ -64,6 +64,8 @@ pub struct Stats {
     pub outer_iterations: usize,
     /// Accepted targets.
     pub accepted: usize,
+    /// Accepted targets reached by extrapolating a CCL step.
+    pub extrapolated: usize,
     /// Variables and cones of one SDP.
     pub sdp_size: (usize, usize),
     /// Wall time, s.
@@ -432,6 +434,7 @@ impl<'a> State<'a> {
                 return Ok((format!("next region at {next} is not valid"), false));
             };
             let mut lin_k = self.lin.clone();
+            let mut theta_k = self.theta.clone();
             let mut accepted: Option<(Vec<f64>, Lyapunov, Vec<C64>)> = None;
             let mut notes = Vec::new();
             let mut used = 0;
@@ -439,8 +442,29 @@ impl<'a> State<'a> {
                 used += 1;
                 let maxmod = self.poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
                 let use_r = self.force_r || maxmod > 0.5 * cand_region.r();
-                let out =
-                    backend.ccl_step(self.blocks, &cand_region, &lin_k, spec.lmi_margin, use_r);
+                let active = active_blocks(self.blocks, &theta_k, &cand_region);
+                let out = if active.len() == self.blocks.len() {
+                    backend.ccl_step(self.blocks, &cand_region, &lin_k, spec.lmi_margin, use_r)
+                } else {
+                    let sub: Vec<AffineBlock> =
+                        active.iter().map(|&i| self.blocks[i].clone()).collect();
+                    let sub_lin = Lyapunov {
+                        p: active.iter().map(|&i| lin_k.p[i].clone()).collect(),
+                        q: active.iter().map(|&i| lin_k.q[i].clone()).collect(),
+                    };
+                    let mut out =
+                        backend.ccl_step(&sub, &cand_region, &sub_lin, spec.lmi_margin, use_r);
+                    // the inactive blocks keep their linearization point
+                    out.lyap = out.lyap.map(|ly| {
+                        let mut full = lin_k.clone();
+                        for (j, &i) in active.iter().enumerate() {
+                            full.p[i] = ly.p[j].clone();
+                            full.q[i] = ly.q[j].clone();
+                        }
+                        full
+                    });
+                    out
+                };
                 self.stats.sdps += 1;
                 self.stats.ip_iterations += u64::from(out.iterations);
                 self.stats.solver_seconds += out.solve_time;
@@ -473,6 +497,13 @@ impl<'a> State<'a> {
                     accepted = Some((out.theta, ly, poles));
                     break;
                 }
+                if sh.extrapolate {
+                    if let Some(hit) = self.extrapolate(&theta_k, &out.theta, &cand_region) {
+                        self.stats.extrapolated += 1;
+                        accepted = Some(hit);
+                        break;
+                    }
+                }
                 if !use_r
                     && poles
                         .iter()
@@ -482,6 +513,7 @@ impl<'a> State<'a> {
                     self.force_r = true;
                 }
                 lin_k = ly;
+                theta_k = out.theta;
             }
             let elapsed = self.t0.elapsed().as_secs_f64();
             match accepted {
@@ -546,6 +578,40 @@ impl<'a> State<'a> {
         Ok(("iteration limit reached".into(), false))
     }
 
+    /// Extrapolation along the CCL step. From one CCL step to the next the poles move almost
+    /// linearly and by a small, steady amount (about 0.007 of region margin per SDP on the
+    /// paper's case), so `theta + a (theta - theta_prev)` for `a = 1, 2, 4, 8` is tested with
+    /// the nonconvex condition itself (every pole strictly in `region`, eig(F) stable) and the
+    /// first that passes is accepted. Its linearization point for the next CCL step is the
+    /// Stein certificate pair (`P`, `Q = P^-1`) of the previous, looser region: the accepted
+    /// poles lie just inside `region`, so `region`'s own Stein matrices are nearly singular
+    /// and stall the next SDP.
+    fn extrapolate(
+        &self,
+        prev: &[f64],
+        cur: &[f64],
+        region: &Region,
+    ) -> Option<(Vec<f64>, Lyapunov, Vec<C64>)> {
+        for a in [1.0, 2.0, 4.0, 8.0] {
+            let th: Vec<f64> = cur.iter().zip(prev).map(|(c, p)| c + a * (c - p)).collect();
+            let Ok(poles) = block_poles(self.blocks, &th) else {
+                return None;
+            };
+            if !all_inside(region, &poles) {
+                continue;
+            }
+            let f_ok = formation_core::poles::non_integrator_abscissa(&self.space.controller(&th))
+                .map(|x| x < 0.0)
+                .unwrap_or(false);
+            if !f_ok {
+                return None;
+            }
+            let ly = initial_lyapunov(self.blocks, &th, &self.region)?;
+            return Some((th, ly, poles));
+        }
+        None
+    }
+
     /// Damping floor of the current region's disc, when the leg that produced it has one.
     pub fn floor(&self) -> Option<f64> {
         self.floor
@@ -555,6 +621,43 @@ impl<'a> State<'a> {
     pub fn elapsed(&self) -> f64 {
         self.t0.elapsed().as_secs_f64()
     }
+}
+
+/// Blocks in one SDP when there are more (constraint generation): the modes whose poles are
+/// closest to leaving the target region. The candidate is still tested on every pole, and a
+/// block it moves out of the region is in the next SDP; the certificate covers every block.
+pub const ACTIVE_BLOCKS: usize = 8;
+
+/// Indices of the blocks of the next SDP: all of them when there are at most
+/// [`ACTIVE_BLOCKS`]; otherwise every block with a pole outside `region` (or within the
+/// acceptance margin of its boundary) and at least the [`ACTIVE_BLOCKS`] with the smallest
+/// margin at `theta`, in block order.
+fn active_blocks(blocks: &[AffineBlock], theta: &[f64], region: &Region) -> Vec<usize> {
+    if blocks.len() <= ACTIVE_BLOCKS {
+        return (0..blocks.len()).collect();
+    }
+    let mut margins = Vec::with_capacity(blocks.len());
+    for (i, b) in blocks.iter().enumerate() {
+        // a block whose eigenvalues fail is kept in (as if outside)
+        let m = linalg::eigenvalues(&b.eval(theta)).map_or(f64::NEG_INFINITY, |ev| {
+            ev.iter()
+                .map(|z| region.margin(*z))
+                .fold(f64::INFINITY, f64::min)
+        });
+        margins.push((m, i));
+    }
+    margins.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let outside = margins
+        .iter()
+        .filter(|(m, _)| *m <= ACCEPT_MARGIN * region.r())
+        .count();
+    let mut active: Vec<usize> = margins
+        .iter()
+        .take(outside.max(ACTIVE_BLOCKS))
+        .map(|&(_, i)| i)
+        .collect();
+    active.sort_unstable();
+    active
 }
 
 /// Margin (relative to r) by which accepted poles must lie inside a target region.

@@ -15,6 +15,7 @@ pub fn gains_yaml(formation: &Formation, res: &SynthOutput) -> Result<String> {
     let s = &res.ccl.stats;
     stats.insert("outer_iterations".into(), s.outer_iterations as f64);
     stats.insert("accepted_iterations".into(), s.accepted as f64);
+    stats.insert("extrapolated_iterations".into(), s.extrapolated as f64);
     stats.insert("sdps".into(), s.sdps as f64);
     stats.insert("sdp_failures".into(), s.sdp_failures as f64);
     stats.insert("sdp_almost_solved".into(), s.sdp_almost as f64);
@@ -94,7 +95,7 @@ pub fn run_json(res: &SynthOutput) -> serde_json::Value {
 /// One summary line.
 pub fn summary(res: &SynthOutput) -> String {
     format!(
-        "synth_tool: region r = {:.3}, qc = {:.4}, rho = {:.4} (sigma = {:.4}{}), dominant pole {:.4}, worst damping {:.4}, |z|max {:.3}; {} outer iterations ({} accepted), {} SDPs ({} failed), {:.2} s; certificate: {}",
+        "synth_tool: region r = {:.3}, qc = {:.4}, rho = {:.4} (sigma = {:.4}{}), dominant pole {:.4}, worst damping {:.4}, |z|max {:.3}; {} outer iterations ({} accepted, {} by extrapolation), {} SDPs ({} failed), {:.2} s; certificate: {}",
         res.region.r(),
         res.region.qc(),
         res.region.rho(),
@@ -105,6 +106,7 @@ pub fn summary(res: &SynthOutput) -> String {
         res.analysis.max_modulus,
         res.ccl.stats.outer_iterations,
         res.ccl.stats.accepted,
+        res.ccl.stats.extrapolated,
         res.ccl.stats.sdps,
         res.ccl.stats.sdp_failures,
         res.seconds,

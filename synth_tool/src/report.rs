@@ -1274,6 +1274,11 @@ fn render_markdown(formation: &Formation, out: &SynthOutput, initial: &PoleAnaly
     wl!(s, "| AlmostSolved outcomes | {} |", st.sdp_almost);
     wl!(s, "| outer iterations | {} |", st.outer_iterations);
     wl!(s, "| accepted targets | {} |", st.accepted);
+    wl!(
+        s,
+        "| of which reached by extrapolating a CCL step | {} |",
+        st.extrapolated
+    );
     wl!(s, "| interior-point iterations | {} |", st.ip_iterations);
     wl!(s, "| solver time (s) | {} |", num(st.solver_seconds, 2));
     wl!(s, "| CCL wall time (s) | {} |", num(st.seconds, 2));

@@ -278,6 +278,42 @@ fn paper_shaping_reaches_the_papers_point() {
 }
 
 #[test]
+fn paper_shaping_reaches_the_papers_point_in_the_full_formulation() {
+    let (_, run) = synth_run(
+        "paper-shaping-full",
+        &[
+            "--config",
+            "config/paper_shaping_rho.yaml",
+            "--formulation",
+            "full",
+        ],
+    );
+    assert!(run["region"][2].as_f64().unwrap() <= 29.54);
+    assert!(run["dominant_pole_real"].as_f64().unwrap() <= -0.61);
+    assert_eq!(run["certificate"]["certified"], true);
+}
+
+#[test]
+fn plain_ccl_without_extrapolation_reaches_the_papers_point() {
+    // section 6 exactly: every accepted controller is an SDP solution (extrapolate: false)
+    let d = tempdir("plain-ccl");
+    let text = std::fs::read_to_string(root().join("config/paper_shaping_rho.yaml"))
+        .unwrap()
+        .replace(
+            "    ccl_steps: 4\n",
+            "    ccl_steps: 4\n    extrapolate: false\n",
+        );
+    assert!(text.contains("extrapolate: false"));
+    let cfg = d.join("c.yaml");
+    std::fs::write(&cfg, text).unwrap();
+    let (_, run) = synth_run("plain-ccl-run", &["--config", cfg.to_str().unwrap()]);
+    assert!(run["region"][2].as_f64().unwrap() <= 29.54);
+    assert!(run["dominant_pole_real"].as_f64().unwrap() <= -0.61);
+    assert_eq!(run["certificate"]["certified"], true);
+    assert_eq!(run["ccl_stats"]["extrapolated"], 0, "{}", run["ccl_stats"]);
+}
+
+#[test]
 fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
     // config/paper_case.yaml: damping-aware discs, CCL alone (no refinement)
     let (_, run) = synth_run("default-shaping", &["--config", "config/paper_case.yaml"]);
@@ -290,6 +326,8 @@ fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
     assert!(run["damping_floor"].as_f64().unwrap() >= 0.37);
     assert_eq!(run["certificate"]["certified"], true);
     assert_eq!(run["target_reached"], true);
+    // extrapolated CCL steps are what make it fast; they are counted
+    assert!(run["ccl_stats"]["extrapolated"].as_u64().unwrap() > 0);
 }
 
 #[test]

@@ -256,9 +256,11 @@ def steered(d, config, target, tolerance):
     print(f"check 2 ({d.rsplit('/', 1)[-1]}): Cyclone DDS is the pilot, target steering point "
           f"{target}, {plant['mode']}, {plant['steps']} steps")
     v.check(plant["completed"], "plant_sim completed the run")
-    v.check(cy["matched_readers"] >= n + 1,
-            f"Cyclone's steering writer matched {cy['matched_readers']} readers (the agents and "
-            f"plant_sim: >= {n + 1})")
+    # run.sh hosts every agent in one agent_node process, which shares one steering reader
+    # among the agents it hosts (formation_ros::node::forward_all): that reader and plant_sim's
+    v.check(cy["matched_readers"] >= 2,
+            f"Cyclone's steering writer matched {cy['matched_readers']} readers (the agent "
+            f"process hosting all {n} agents and plant_sim: >= 2)")
     v.check(cy["answered"] >= 0.9 * plant["steps"],
             f"Cyclone answered {cy['answered']} steering points of {plant['steps']} steps")
     first = [rows[(0, i)][0] for i in range(1, n + 1)]
