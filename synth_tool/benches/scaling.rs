@@ -7,9 +7,10 @@
 //! (least flat start region, then largest decay, over a grid of scalings), the initial region is `r = 3 max|z|` (the
 //! bandwidth LMI stays inactive), the least flat decay disc through every pole that certifies
 //! half the initial decay (`qc = -1.07 r`, the paper's ratio, moved left by factors 1.5), and
-//! the paper's shaping (tighten rho) runs for 5 outer iterations of at most 4 CCL steps — the same
-//! budget for every row, so rows compare the cost of the SDPs. `modal` runs for every N;
-//! `full` runs one SDP (one CCL step) up to `SCALING_FULL_MAX` agents (default 8: at N = 8 its
+//! the paper's shaping (tighten rho at fixed qc, steps of 10 % of the initial decay growing by
+//! 1.25, at most 4 CCL steps per target, 40 outer iterations) runs until the certified decay
+//! has doubled (`sigma0 -> 2 sigma0`): a complete synthesis per row. `modal` runs for every N;
+//! `full` runs one SDP (one CCL step, to price it) up to `SCALING_FULL_MAX` agents (default 8: at N = 8 its
 //! single block is 35×35 and one SDP takes tens of seconds). `SCALING_NS` overrides the list of N
 //! (comma separated). Run: `cargo bench -p synth_tool --bench scaling`.
 
@@ -145,8 +146,8 @@ fn main() {
     )
     .unwrap();
     let space = ParamSpace::new(1, 3, true);
-    println!("| graph | N | edges | modes | formulation | SDP variables | PSD cones | SDPs | s per SDP | accepted | sigma start -> end | total s |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| graph | N | edges | modes | formulation | SDP variables | PSD cones | SDPs | s per SDP | accepted | sigma start -> end | doubled | total s |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &n in &ns {
         for gname in ["ring+chords", "random geometric"] {
             // the sparsest graph of the family (fewest chords, smallest radius) on which the
@@ -164,7 +165,7 @@ fn main() {
                 }
             }
             let Some((w0, kappa)) = found else {
-                println!("| {gname} | {n} | – | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph (up to 64 chords / radius x3.7) | – |");
+                println!("| {gname} | {n} | – | – | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph (up to 64 chords / radius x3.7) | – |");
                 continue;
             };
             let edges = w0.iter().filter(|x| **x > 0.0).count();
@@ -185,12 +186,13 @@ fn main() {
                         tighten: Tighten::Rho,
                         step: 0.1 * region0.sigma().abs(),
                         min_step: 1e-9,
-                        grow: 1.0,
+                        grow: 1.25,
                         // full: one SDP (its cost per SDP is the point)
-                        max_iterations: if form == Formulation::Full { 1 } else { 5 },
+                        max_iterations: if form == Formulation::Full { 1 } else { 40 },
                         ccl_steps: if form == Formulation::Full { 1 } else { 4 },
                         min_damping: None,
-                        target: None,
+                        // double the certified decay: sigma0 -> 2 sigma0
+                        target: Some(region0.rho() - region0.sigma().abs()),
                         extrapolate: true,
                     },
                     refine: None,
@@ -224,7 +226,7 @@ fn main() {
                     Ok(res) => {
                         let s = &res.stats;
                         println!(
-                            "| {gname} | {n} | {edges} | {} | {} | {} | {} | {} | {:.3} | {} | {:.4} -> {:.4} | {:.2} |",
+                            "| {gname} | {n} | {edges} | {} | {} | {} | {} | {} | {:.3} | {} | {:.4} -> {:.4} | {} | {:.2} |",
                             model.modes.len(),
                             if form == Formulation::Modal { "modal" } else { "full" },
                             s.sdp_size.0,
@@ -234,10 +236,17 @@ fn main() {
                             s.accepted,
                             region0.sigma(),
                             res.region.sigma(),
+                            if form == Formulation::Full {
+                                "– (1 SDP)"
+                            } else if res.target_reached {
+                                "yes"
+                            } else {
+                                "**no**"
+                            },
                             secs
                         );
                     }
-                    Err(e) => println!("| {gname} | {n} | {edges} | {} | {form:?} | – | – | – | – | – | error: {e} | {secs:.2} |", model.modes.len()),
+                    Err(e) => println!("| {gname} | {n} | {edges} | {} | {form:?} | – | – | – | – | – | error: {e} | – | {secs:.2} |", model.modes.len()),
                 }
             }
         }
