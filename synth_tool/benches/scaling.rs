@@ -153,22 +153,27 @@ fn main() {
             // the sparsest graph of the family (fewest chords, smallest radius) on which the
             // initial controller stabilises every mode for some scaling of the weights
             let mut found = None;
-            for level in 0..6 {
+            for level in 0..6usize {
                 let w0 = if gname == "ring+chords" {
                     ring_chords(n, 7 + n as u64, 2 << level)
                 } else {
-                    random_geometric(n, 11 + n as u64, 1.3f64.powi(level))
+                    random_geometric(n, 11 + n as u64, 1.3f64.powi(level as i32))
                 };
                 if let Some(k) = best_scaling(&w0, &init) {
-                    found = Some((w0, k));
+                    found = Some((w0, k, level));
                     break;
                 }
             }
-            let Some((w0, kappa)) = found else {
+            let Some((w0, kappa, level)) = found else {
                 println!("| {gname} | {n} | – | – | – | – | – | – | – | – | – | the initial controller stabilises no scaling of this graph (up to 64 chords / radius x3.7) | – |");
                 continue;
             };
             let edges = w0.iter().filter(|x| **x > 0.0).count();
+            let gname = if gname == "ring+chords" {
+                format!("ring + {} chords/agent", 2 << level)
+            } else {
+                format!("random geometric, radius x{:.2}", 1.3f64.powi(level as i32))
+            };
             let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
             let model = FormationModel::new(&g).unwrap();
             let poles = model.formation_poles(&init).unwrap();

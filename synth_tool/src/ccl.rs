@@ -719,3 +719,44 @@ pub fn block_matrices(
     let th = space.theta(c);
     blocks.iter().map(|b| b.eval(&th)).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1×1 block with the constant pole `p` (no parameters).
+    fn pole_block(p: f64) -> AffineBlock {
+        AffineBlock {
+            a0: DMatrix::from_element(1, 1, p),
+            ai: vec![DMatrix::zeros(1, 1)],
+            label: format!("{p}"),
+        }
+    }
+
+    #[test]
+    fn active_blocks_are_all_when_few_and_the_nearest_to_the_boundary_when_many() {
+        let region = Region::new(10.0, -5.0, 4.5, "t", "region").unwrap(); // sigma -0.5
+        let few: Vec<_> = (0..ACTIVE_BLOCKS)
+            .map(|k| pole_block(-1.0 - k as f64))
+            .collect();
+        assert_eq!(
+            active_blocks(&few, &[0.0], &region),
+            (0..ACTIVE_BLOCKS).collect::<Vec<_>>()
+        );
+        // poles -1, -1.5, ..., -7.5: the margin shrinks towards both ends of the disc
+        // [-9.5, -0.5]; block 0 (-1) and the last ones (-7, -7.5) are the nearest
+        let many: Vec<_> = (0..14).map(|k| pole_block(-1.0 - 0.5 * k as f64)).collect();
+        let act = active_blocks(&many, &[0.0], &region);
+        assert_eq!(act.len(), ACTIVE_BLOCKS);
+        let margin = |i: usize| region.margin(C64::new(-1.0 - 0.5 * i as f64, 0.0));
+        let worst_left_out = (0..14)
+            .filter(|i| !act.contains(i))
+            .map(margin)
+            .fold(f64::INFINITY, f64::min);
+        assert!(act.iter().all(|&i| margin(i) <= worst_left_out));
+        assert!(act.windows(2).all(|w| w[0] < w[1]), "block order kept");
+        // every block outside the region is in, even beyond ACTIVE_BLOCKS
+        let outside: Vec<_> = (0..12).map(|k| pole_block(0.1 * k as f64)).collect();
+        assert_eq!(active_blocks(&outside, &[0.0], &region).len(), 12);
+    }
+}

@@ -401,3 +401,74 @@ fn an_unreachable_specification_states_the_best_region_and_fails() {
     let written = std::fs::read_to_string(&g).unwrap();
     assert!(written.contains("certified: true"), "{written}");
 }
+
+#[test]
+fn constraint_generation_over_many_modes_keeps_every_pole_in_the_region() {
+    // 12 agents, every pair measuring each other with unequal symmetric weights: distinct real
+    // modes, more than ccl::ACTIVE_BLOCKS, so each SDP holds only the modes nearest the boundary
+    let n = 12;
+    let init = paper().initial_controller.unwrap();
+    let path = |kappa: f64| {
+        nalgebra::DMatrix::from_fn(n, n, |i, j| {
+            if i != j {
+                kappa * (1.0 + 0.1 * ((i + j) % 5) as f64 + 0.01 * ((i * j) % 7) as f64)
+            } else {
+                0.0
+            }
+        })
+    };
+    // a scaling of the weights on which the paper's G_r(s) stabilises every mode
+    let (model, poles) = (0..60)
+        .map(|k| 10f64.powf(-2.0 + k as f64 / 20.0))
+        .find_map(|k| {
+            let g = formation_core::SensingGraph::new(path(k), "test").ok()?;
+            let m = FormationModel::new(&g).ok()?;
+            let p = m.formation_poles(&init).ok()?;
+            p.iter().all(|z| z.re < 0.0).then_some((m, p))
+        })
+        .expect("a stabilising scaling");
+    let space = ParamSpace::new(1, 3, true);
+    let blocks = lmi::blocks(&model, &space, Formulation::Modal);
+    assert!(blocks.len() > ccl::ACTIVE_BLOCKS, "{} blocks", blocks.len());
+    let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+    let r = 3.0 * maxmod;
+    let mut qc = -1.07 * r;
+    let through = |qc: f64| {
+        poles
+            .iter()
+            .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
+            .fold(0.0, f64::max)
+            + 0.01 * dom.abs()
+    };
+    while qc + through(qc) > 0.5 * dom {
+        qc *= 1.5;
+    }
+    let region0 = Region::new(r, qc, through(qc), "test", "region").unwrap();
+    let mut spec = paper().synthesis.unwrap();
+    spec.shaping.tighten = Tighten::Rho;
+    spec.shaping.step = 0.1 * region0.sigma().abs();
+    spec.shaping.grow = 1.25;
+    spec.shaping.max_iterations = 40;
+    spec.shaping.min_damping = None;
+    spec.shaping.target = Some(region0.rho() - region0.sigma().abs());
+    let res = ccl::run_ccl(
+        &model,
+        &space,
+        &blocks,
+        &spec,
+        &init,
+        region0,
+        &mut Clarabel::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(res.target_reached, "{}", res.stop_reason);
+    assert!(res.region.sigma() <= 2.0 * region0.sigma() + 1e-12);
+    // every mode's poles, not only the active ones, are in the region, and certified
+    let poles = model.formation_poles(&res.controller).unwrap();
+    assert!(poles.iter().all(|z| res.region.contains(*z)));
+    let mats = ccl::block_matrices(&blocks, &space, &res.controller);
+    let cert = synth_tool::certify::certify(&mats, &res.region, &poles);
+    assert!(cert.certified, "{cert:?}");
+}
