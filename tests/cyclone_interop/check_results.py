@@ -137,6 +137,8 @@ def observed(d, config):
     # stamps: on the grid, non-decreasing (the warm-up repeats step 0), world frame
     bad_stamp = bad_frame = non_finite = 0
     for t, ss in by_topic.items():
+        if t in ("/rosout", "/formation/markers"):
+            continue  # checked below: no header of their own / stamps every 10th step
         prev = -1
         for s in ss:
             if s["ns"] % DT_NS or s["ns"] < prev or (s["ns"] == prev and s["ns"] != 0):
@@ -155,6 +157,28 @@ def observed(d, config):
     clocks = [s["ns"] for s in by_topic["/clock"]]
     v.check(bool(clocks) and clocks[-1] == plant["steps"] * DT_NS,
             f"/clock reached the last step (t = {clocks[-1] / 1e9 if clocks else None} s)")
+
+    # markers and /rosout: the two types with nested sequences and no common header
+    mk = by_topic["/formation/markers"]
+    v.figure("marker_arrays", len(mk))
+    v.check(len(mk) >= 1 and m.get("/formation/markers", {}).get("type_names")
+            == ["visualization_msgs::msg::dds_::MarkerArray_"],
+            f"/formation/markers decoded as visualization_msgs/MarkerArray ({len(mk)} arrays)")
+    v.check(bool(mk) and all(a["markers"] >= n and a["frames"] == ["world"] and a["finite"]
+                             and a["ns"] % DT_NS == 0 for a in mk),
+            f"every MarkerArray holds >= {n} markers in frame `world`, finite, stamped on the "
+            f"grid (namespaces {mk[0]['namespaces'] if mk else None}, "
+            f"{mk[-1]['points'] if mk else 0} points in the last)")
+    logs = by_topic["/rosout"]
+    names = sorted({s["name"] for s in logs})
+    v.figure("rosout_samples", len(logs))
+    v.figure("rosout_names", names)
+    v.check(bool(logs) and m.get("/rosout", {}).get("type_names")
+            == ["rcl_interfaces::msg::dds_::Log_"],
+            f"/rosout decoded as rcl_interfaces/Log ({len(logs)} records)")
+    v.check(any("plant_sim" in x for x in names) and any("pilot" in x for x in names)
+            and any("agent" in x for x in names),
+            f"/rosout records from plant_sim, the pilot and the agents (logger names {names})")
 
     # odometry: bit-exact the positions and velocities plant_sim recorded
     agents_seen = {s["child"] for i in range(1, n + 1) for s in by_topic[f"/agent_{i}/odom"]}

@@ -7,8 +7,8 @@ fields in the .msg order, plain CDR = XCDR1), on the ROS topic names with the `r
 the QoS that formation_ros/src/qos.rs gives each topic in real-time mode.
 
   observe  subscribe to /clock, /formation/steering, /formation/steering_point, every
-           /agent_<i>/cmd_accel, /agent_<i>/odom and /agent_<i>/relative_position/agent_<j>
-           until the run ends; write every decoded sample (JSON lines) and a summary
+           /agent_<i>/cmd_accel, /agent_<i>/odom and /agent_<i>/relative_position/agent_<j>,
+           /formation/markers and /rosout until the run ends; write every decoded sample (JSON lines) and a summary
   steer    be the pilot: answer each /formation/steering_point (p^s, v^s) stamped t_k with a
            SteeringCommand stamped t_k whose f^F = -kp (p^s - target) - kd v^s moves the
            steering point to the target; identity attitude, zero angular velocity/acceleration
@@ -30,7 +30,7 @@ from cyclonedds.core import Policy, Qos, ReadCondition, SampleState, ViewState, 
 from cyclonedds.core import WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float64, int32, uint32
+from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint8, uint32
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -137,6 +137,78 @@ class SteeringCommand(IdlStruct, typename="formation_msgs::msg::dds_::SteeringCo
     angular_velocity: Vector3
 
 
+@dataclass
+class ColorRGBA(IdlStruct, typename="std_msgs::msg::dds_::ColorRGBA_"):
+    r: float32
+    g: float32
+    b: float32
+    a: float32
+
+
+@dataclass
+class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class CompressedImage(IdlStruct, typename="sensor_msgs::msg::dds_::CompressedImage_"):
+    header: Header
+    format: str
+    data: sequence[uint8]
+
+
+@dataclass
+class UVCoordinate(IdlStruct, typename="visualization_msgs::msg::dds_::UVCoordinate_"):
+    u: float32
+    v: float32
+
+
+@dataclass
+class MeshFile(IdlStruct, typename="visualization_msgs::msg::dds_::MeshFile_"):
+    filename: str
+    data: sequence[uint8]
+
+
+@dataclass
+class Marker(IdlStruct, typename="visualization_msgs::msg::dds_::Marker_"):
+    header: Header
+    ns: str
+    id: int32
+    type: int32
+    action: int32
+    pose: Pose
+    scale: Vector3
+    color: ColorRGBA
+    lifetime: Duration
+    frame_locked: bool
+    points: sequence[Point]
+    colors: sequence[ColorRGBA]
+    texture_resource: str
+    texture: CompressedImage
+    uv_coordinates: sequence[UVCoordinate]
+    text: str
+    mesh_resource: str
+    mesh_file: MeshFile
+    mesh_use_embedded_materials: bool
+
+
+@dataclass
+class MarkerArray(IdlStruct, typename="visualization_msgs::msg::dds_::MarkerArray_"):
+    markers: sequence[Marker]
+
+
+@dataclass
+class Log(IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
+    stamp: Time
+    level: uint8
+    name: str
+    msg: str
+    file: str
+    function: str
+    line: uint32
+
+
 # --- QoS of formation_ros/src/qos.rs, real-time mode ---------------------------------------
 # Plain CDR (XCDR1, representation identifier CDR_LE) as rmw_cyclonedds_cpp uses: RustDDS
 # reads CDR_LE/CDR_BE only.
@@ -158,6 +230,7 @@ REALTIME_SENSOR = qos(False, False, 5)  # relative_position, steering_point
 REALTIME_COMMAND = qos(True, False, 5)  # cmd_accel, steering
 VIEWER = qos(True, False, 10)  # odom
 CLOCK = qos(False, False, 1)  # /clock
+ROSOUT = qos(True, False, 100)  # /rosout: a volatile reliable reader matches rcl's profile
 LOCKSTEP = qos(True, True, 16)  # every data topic without --realtime
 
 
@@ -205,6 +278,18 @@ def record(topic, sample):
     """A decoded sample as a JSON-able dict."""
     if isinstance(sample, Clock):
         return {"topic": topic, "ns": stamp_ns(sample.clock)}
+    if isinstance(sample, Log):
+        return {"topic": topic, "ns": stamp_ns(sample.stamp), "name": sample.name,
+                "level": int(sample.level), "msg": sample.msg[:200]}
+    if isinstance(sample, MarkerArray):
+        ms = sample.markers
+        return {"topic": topic, "ns": stamp_ns(ms[0].header.stamp) if ms else -1,
+                "markers": len(ms), "namespaces": sorted({m.ns for m in ms}),
+                "frames": sorted({m.header.frame_id for m in ms}),
+                "points": sum(len(m.points) for m in ms),
+                "finite": all(math.isfinite(c) for m in ms
+                              for c in vec(m.pose.position) + vec(m.scale)
+                              + [c for pt in m.points for c in vec(pt)])}
     out = {"topic": topic, "ns": stamp_ns(sample.header.stamp), "frame": sample.header.frame_id}
     if isinstance(sample, SteeringCommand):
         out.update(
@@ -293,6 +378,8 @@ def observe(args, dp):
     for i, j in edges:
         specs.append((f"/agent_{i}/relative_position/agent_{j}", Vector3Stamped,
                       REALTIME_SENSOR))
+    specs.append(("/formation/markers", MarkerArray, VIEWER))
+    specs.append(("/rosout", Log, ROSOUT))
     readers = Readers(dp, specs)
     ready(args)
     start, count, matched, polls = time.monotonic(), 0, {}, 0
