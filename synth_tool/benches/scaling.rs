@@ -17,7 +17,7 @@
 use std::time::Instant;
 
 use formation_core::config::{Formulation, Shaping, SynthesisSpec, Tighten};
-use formation_core::{FormationModel, Region, SensingGraph};
+use formation_core::{FormationModel, SensingGraph};
 use nalgebra::DMatrix;
 use synth_tool::ccl;
 use synth_tool::lmi::{self, Clarabel, ParamSpace};
@@ -74,38 +74,6 @@ fn random_geometric(n: usize, seed: u64, widen: f64) -> DMatrix<f64> {
     }
 }
 
-/// A generous bandwidth bound `r = 3 max|z|` (its LMI stays inactive) and the least flat decay
-/// disc through every pole that certifies half the initial decay: `qc = -1.07 r` (the paper's
-/// ratio) moved left by factors 1.5 until `sigma = qc + rho <= dom / 2`. Returns the region and
-/// the number of moves (0 = the paper's ratio), or None for an unstable formation.
-fn start_region(poles: &[formation_core::C64]) -> Option<(Region, usize)> {
-    let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-    if dom.is_nan() || dom >= 0.0 {
-        return None;
-    }
-    let r = (3.0 * maxmod).max(1.0);
-    let through = |qc: f64| {
-        poles
-            .iter()
-            .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
-            .fold(0.0, f64::max)
-            + 0.01 * dom.abs()
-    };
-    let mut qc = -1.07 * r;
-    let mut moves = 0;
-    while qc + through(qc) > 0.5 * dom {
-        if moves > 40 {
-            return None;
-        }
-        qc *= 1.5;
-        moves += 1;
-    }
-    Region::new(r, qc, through(qc), "bench", "region")
-        .ok()
-        .map(|g| (g, moves))
-}
-
 /// The scaling of the weights for which `init` stabilises every mode with the least flat start
 /// region (then the best decay): flat discs make the SDPs ill-conditioned.
 fn best_scaling(w0: &DMatrix<f64>, init: &formation_core::Controller) -> Option<f64> {
@@ -119,7 +87,7 @@ fn best_scaling(w0: &DMatrix<f64>, init: &formation_core::Controller) -> Option<
         let Ok(p) = m.formation_poles(init) else {
             continue;
         };
-        let Some((_, flat)) = start_region(&p) else {
+        let Some((_, flat)) = ccl::start_region(&p) else {
             continue;
         };
         let dom = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
@@ -177,7 +145,7 @@ fn main() {
             let g = SensingGraph::new(&w0 * kappa, "bench").unwrap();
             let model = FormationModel::new(&g).unwrap();
             let poles = model.formation_poles(&init).unwrap();
-            let (region0, _) = start_region(&poles).expect("checked above");
+            let (region0, _) = ccl::start_region(&poles).expect("checked above");
             for form in [Formulation::Modal, Formulation::Full] {
                 if form == Formulation::Full && n > full_max {
                     continue;

@@ -316,6 +316,39 @@ pub fn smallest_region_message(poles: &[C64], region: &Region) -> String {
     )
 }
 
+/// A start region for a controller whose poles are `poles` (benchmarks, tests): a generous
+/// bandwidth bound `r = 3 max|z|` (its LMI stays inactive) and the least flat decay
+/// disc through every pole that certifies half the initial decay: `qc = -1.07 r` (the paper's
+/// ratio) moved left by factors 1.5 until `sigma = qc + rho <= dom / 2`. Returns the region and
+/// the number of moves (0 = the paper's ratio), or None for an unstable formation.
+pub fn start_region(poles: &[C64]) -> Option<(Region, usize)> {
+    let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+    if dom.is_nan() || dom >= 0.0 {
+        return None;
+    }
+    let r = (3.0 * maxmod).max(1.0);
+    let through = |qc: f64| {
+        poles
+            .iter()
+            .map(|z| (z - C64::new(qc, 0.0)).norm())
+            .fold(0.0, f64::max)
+            + 0.01 * dom.abs()
+    };
+    let mut qc = -1.07 * r;
+    let mut moves = 0;
+    while qc + through(qc) > 0.5 * dom {
+        if moves > 40 {
+            return None;
+        }
+        qc *= 1.5;
+        moves += 1;
+    }
+    Region::new(r, qc, through(qc), "start region", "region")
+        .ok()
+        .map(|g| (g, moves))
+}
+
 /// Progress callback: one line per outer iteration.
 pub type Progress<'a> = &'a mut dyn FnMut(&Iteration);
 

@@ -194,15 +194,14 @@ fn one_ccl_step_in_each_formulation_tightens_the_region() {
 
 #[test]
 fn a_region_the_initial_controller_misses_is_reported_with_the_smallest_one() {
-    let d = tempdir("bad-region");
-    let text = std::fs::read_to_string(root().join("config/paper_case.yaml"))
-        .unwrap()
-        .replace(
+    let (d, cfg) = config_variant(
+        "bad-region",
+        "paper_case.yaml",
+        &[(
             "region: {r: 28.0, qc: -30.0, rho: 29.95}",
             "region: {r: 28.0, qc: -30.0, rho: 29.5}",
-        );
-    let cfg = d.join("c.yaml");
-    std::fs::write(&cfg, text).unwrap();
+        )],
+    );
     let out = synth_tool(&[
         "synth",
         "--config",
@@ -296,16 +295,14 @@ fn paper_shaping_reaches_the_papers_point_in_the_full_formulation() {
 #[test]
 fn plain_ccl_without_extrapolation_reaches_the_papers_point() {
     // section 6 exactly: every accepted controller is an SDP solution (extrapolate: false)
-    let d = tempdir("plain-ccl");
-    let text = std::fs::read_to_string(root().join("config/paper_shaping_rho.yaml"))
-        .unwrap()
-        .replace(
+    let (_, cfg) = config_variant(
+        "plain-ccl",
+        "paper_shaping_rho.yaml",
+        &[(
             "    ccl_steps: 4\n",
             "    ccl_steps: 4\n    extrapolate: false\n",
-        );
-    assert!(text.contains("extrapolate: false"));
-    let cfg = d.join("c.yaml");
-    std::fs::write(&cfg, text).unwrap();
+        )],
+    );
     let (_, run) = synth_run("plain-ccl-run", &["--config", cfg.to_str().unwrap()]);
     assert!(run["region"][2].as_f64().unwrap() <= 29.54);
     assert!(run["dominant_pole_real"].as_f64().unwrap() <= -0.61);
@@ -373,13 +370,14 @@ fn refinement_reaches_three_times_the_papers_decay_with_damping_half_certified()
 
 #[test]
 fn an_unreachable_specification_states_the_best_region_and_fails() {
-    let d = tempdir("infeasible");
-    let text = std::fs::read_to_string(root().join("config/paper_shaping_rho.yaml"))
-        .unwrap()
-        .replace("target: 29.38", "target: 20.0")
-        .replace("max_iterations: 200", "max_iterations: 2");
-    let cfg = d.join("c.yaml");
-    std::fs::write(&cfg, text).unwrap();
+    let (d, cfg) = config_variant(
+        "infeasible",
+        "paper_shaping_rho.yaml",
+        &[
+            ("target: 29.38", "target: 20.0"),
+            ("max_iterations: 200", "max_iterations: 2"),
+        ],
+    );
     let g = d.join("g.yaml");
     let out = synth_tool(&[
         "synth",
@@ -430,21 +428,7 @@ fn constraint_generation_over_many_modes_keeps_every_pole_in_the_region() {
     let space = ParamSpace::new(1, 3, true);
     let blocks = lmi::blocks(&model, &space, Formulation::Modal);
     assert!(blocks.len() > ccl::ACTIVE_BLOCKS, "{} blocks", blocks.len());
-    let maxmod = poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let dom = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-    let r = 3.0 * maxmod;
-    let mut qc = -1.07 * r;
-    let through = |qc: f64| {
-        poles
-            .iter()
-            .map(|z| (z - formation_core::C64::new(qc, 0.0)).norm())
-            .fold(0.0, f64::max)
-            + 0.01 * dom.abs()
-    };
-    while qc + through(qc) > 0.5 * dom {
-        qc *= 1.5;
-    }
-    let region0 = Region::new(r, qc, through(qc), "test", "region").unwrap();
+    let (region0, _) = ccl::start_region(&poles).expect("a start region");
     let mut spec = paper().synthesis.unwrap();
     spec.shaping.tighten = Tighten::Rho;
     spec.shaping.step = 0.1 * region0.sigma().abs();

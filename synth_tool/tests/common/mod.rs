@@ -86,3 +86,17 @@ pub fn synth_run(name: &str, args: &[&str]) -> (PathBuf, serde_json::Value) {
     let run = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
     (g, run)
 }
+
+/// `config/<file>` with each `(from, to)` edit applied (every `from` must occur), written to a
+/// fresh temporary directory `name`; returns the directory and the file.
+pub fn config_variant(name: &str, file: &str, edits: &[(&str, &str)]) -> (PathBuf, PathBuf) {
+    let d = tempdir(name);
+    let mut text = std::fs::read_to_string(root().join("config").join(file)).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "config/{file} has no `{from}`");
+        text = text.replace(from, to);
+    }
+    let cfg = d.join("c.yaml");
+    std::fs::write(&cfg, text).unwrap();
+    (d, cfg)
+}
