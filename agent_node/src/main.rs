@@ -435,7 +435,7 @@ async fn run() -> Result<()> {
         let publisher =
             rn.publisher::<AccelStamped>(&topics::cmd_accel(i), qos::data(realtime, false))?;
         if settings.boolean("parameter_services") {
-            rn.spawn_spinner()?;
+            rn.spawn_parameter_services()?;
         }
         rn.log.info(&format!(
             "agent {i} of {}: neighbours [{}], controller order {}, dt {dt} s, {} mode; {}",

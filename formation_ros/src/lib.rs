@@ -6,6 +6,7 @@
 //! * [`ros_args`]: the `--ros-args` convention (`-r __ns:=`, `-r __node:=`, topic remaps,
 //!   `-p name:=value`, `--params-file`, `--log-level`);
 //! * [`params`]: parameter values and the `node: ros__parameters:` params-file format;
+//! * [`param_services`]: the `rcl_interfaces` parameter services of every node (read-only);
 //! * [`settings`]: one table of settings per binary, each a flag and a read-only ROS 2
 //!   parameter;
 //! * [`context`]: the DDS participant (`ROS_DOMAIN_ID`, loopback-only discovery);
@@ -28,6 +29,7 @@ pub mod error;
 pub mod load;
 pub mod logging;
 pub mod node;
+pub mod param_services;
 pub mod params;
 pub mod plot;
 pub mod qos;

@@ -1,7 +1,7 @@
 //! A ROS 2 node of this project: name and namespace from `--ros-args -r`, settings declared as
-//! read-only parameters, a logger, and typed publishers/subscriptions on absolute topic names
-//! (remapped by `-r FROM:=TO`). The spinner (parameter services, graph bookkeeping) runs as a
-//! tokio task.
+//! read-only parameters (served by [`crate::param_services`], not by ros2-client's spinner), a
+//! logger, and typed publishers/subscriptions on absolute topic names (remapped by
+//! `-r FROM:=TO`).
 
 use std::sync::Arc;
 
@@ -14,6 +14,7 @@ use ros2_client::{
 
 use crate::error::{Error, Result};
 use crate::logging::{self, Logger};
+use crate::param_services::{self, ParameterTable};
 use crate::params::ParamValue;
 use crate::ros_args::RosArgs;
 use crate::settings::Settings;
@@ -47,6 +48,7 @@ pub struct RosNode {
     name: String,
     namespace: String,
     ros: RosArgs,
+    parameters: ParameterTable,
 }
 
 impl RosNode {
@@ -65,7 +67,7 @@ impl RosNode {
                 "node name `{name}` in namespace `{namespace}` is not a valid ROS 2 name: {e:?}"
             ))
         })?;
-        let options = settings.declare(NodeOptions::new().enable_rosout(ros.rosout_logs), extra);
+        let options = NodeOptions::new().enable_rosout(ros.rosout_logs);
         let node = ctx
             .new_node(node_name, options)
             .map_err(|e| Error::dds(format!("creating node {}: {e:?}", fqn(namespace, name))))?;
@@ -82,6 +84,7 @@ impl RosNode {
             name: name.to_string(),
             namespace: namespace.to_string(),
             ros: ros.clone(),
+            parameters: settings.parameters(extra),
         })
     }
 
@@ -133,14 +136,15 @@ impl RosNode {
             .map_err(|e| Error::dds(format!("subscription to {topic}: {e:?}")))
     }
 
-    /// Starts the spinner (parameter services) as a tokio task.
-    pub fn spawn_spinner(&mut self) -> Result<()> {
-        let spinner = self
-            .node
-            .spinner()
-            .map_err(|e| Error::dds(format!("spinner of {}: {e:?}", self.fqn())))?;
-        tokio::spawn(spinner.spin());
-        Ok(())
+    /// Starts the node's parameter services (`ros2 param ...`) as a tokio task.
+    pub fn spawn_parameter_services(&mut self) -> Result<()> {
+        let fqn = self.fqn();
+        param_services::spawn(
+            &mut self.node,
+            &fqn,
+            std::mem::take(&mut self.parameters),
+            self.log.clone(),
+        )
     }
 }
 

@@ -16,9 +16,10 @@
 
 use std::collections::BTreeMap;
 
-use ros2_client::{NodeOptions, ParameterValue};
+use ros2_client::ParameterValue;
 
 use crate::error::{Error, Result};
+use crate::param_services::ParameterTable;
 use crate::params::{ParamValue, ParamsFile};
 use crate::ros_args::CommandLine;
 
@@ -347,29 +348,37 @@ impl Settings {
             .join(" ")
     }
 
-    /// Declares every setting (plus `extra`) as a read-only parameter on `options`.
-    pub fn declare(&self, options: NodeOptions, extra: &[(&str, ParamValue)]) -> NodeOptions {
-        let mut all: BTreeMap<String, ParameterValue> = self
+    /// Every setting (plus `extra`, plus `use_sim_time`) as a read-only parameter, with its help
+    /// as description: what the node's parameter services serve
+    /// ([`crate::param_services`]).
+    pub fn parameters(&self, extra: &[(&str, ParamValue)]) -> ParameterTable {
+        let help = |name: &str| {
+            self.specs
+                .iter()
+                .find(|s| s.name == name)
+                .map(|s| s.help.to_string())
+                .unwrap_or_default()
+        };
+        let mut all: BTreeMap<String, (ParameterValue, String)> = self
             .values
             .iter()
-            .map(|(k, v)| (k.to_string(), v.to_ros()))
+            .map(|(k, v)| (k.to_string(), (v.to_ros(), help(k))))
             .collect();
         for (k, v) in extra {
-            all.insert(k.to_string(), v.to_ros());
+            all.insert(
+                k.to_string(),
+                (v.to_ros(), "set per node by its process".to_string()),
+            );
         }
-        let mut options = options;
-        for (k, v) in &all {
-            options = options.declare_parameter(k, v.clone());
-        }
-        options =
-            options.declare_parameter("use_sim_time", ParameterValue::Boolean(self.use_sim_time));
-        options.parameter_validator(Box::new(move |name, value| match all.get(name) {
-            Some(v) if v == value => Ok(()),
-            Some(_) => Err(format!(
-                "parameter `{name}` is read-only: it is fixed at start-up (command line, -p or --params-file)"
-            )),
-            None => Ok(()),
-        }))
+        all.insert(
+            "use_sim_time".to_string(),
+            (
+                ParameterValue::Boolean(self.use_sim_time),
+                "ROS 2 convention; this node takes time from message stamps, not /clock"
+                    .to_string(),
+            ),
+        );
+        ParameterTable::new(all.into_iter().map(|(k, (v, d))| (k, v, d)))
     }
 }
 

@@ -116,7 +116,7 @@ async fn run() -> Result<()> {
     let publisher =
         rn.publisher::<SteeringCommand>(topics::STEERING, qos::data(realtime, false))?;
     if settings.boolean("parameter_services") {
-        rn.spawn_spinner()?;
+        rn.spawn_parameter_services()?;
     }
     log.info(&format!(
         "pilot for scenario `{}` ({}), source {:?}, dt {dt} s, {} mode; {}",

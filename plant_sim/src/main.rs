@@ -575,7 +575,7 @@ async fn run() -> Result<()> {
     let sub = rn.subscription::<SteeringCommand>(topics::STEERING, qos::data(realtime, false))?;
     node::forward(sub, tx, Input::Steering);
     if settings.boolean("parameter_services") {
-        rn.spawn_spinner()?;
+        rn.spawn_parameter_services()?;
     }
     log.info(&format!(
         "scenario `{}` of {}: {n} agents, dof {dof}, dt {dt} s, {steps} steps ({duration} s), {} mode; {}",

@@ -576,6 +576,17 @@ fn nodes_are_on_the_graph_and_serve_their_parameters() {
     }
     assert_eq!(v["values"]["scenario"], "sim1");
     assert_eq!(v["values"]["duration"], "600.0");
+    // get_parameter_types / describe_parameters (ros2 param describe): string and double,
+    // read-only, with the setting's help as description
+    assert_eq!(v["types"], serde_json::json!([4, 3]), "{v}");
+    let d = &v["descriptors"];
+    assert_eq!(d[0]["name"], "scenario", "{v}");
+    assert_eq!(d[0]["read_only"], true, "{v}");
+    assert!(
+        d[0]["description"].as_str().unwrap().contains("scenario"),
+        "{v}"
+    );
+    assert_eq!(d[1]["type"], 3, "{v}");
     let loggers: Vec<&str> = v["rosout_loggers"]
         .as_array()
         .unwrap()

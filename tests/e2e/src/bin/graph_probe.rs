@@ -1,8 +1,9 @@
 //! `graph_probe SECONDS NODE [PARAM...]`: what `ros2 node list` and `ros2 param list/get/set`
 //! would show, from a ros2-client node: the fully qualified names of the nodes announced on
 //! `ros_discovery_info` and the logger names seen on `/rosout` during SECONDS, then NODE's
-//! parameter names (list_parameters), the values of PARAM... (get_parameters), and the answer
-//! to setting the first PARAM to a new string (set_parameters). Prints one JSON object. With
+//! parameter names (list_parameters), the values, type codes and descriptors of PARAM...
+//! (get_parameters, get_parameter_types, describe_parameters), and the answer to setting the
+//! first PARAM to a new string (set_parameters). Prints one JSON object. With
 //! `FORMATION_PROBE_EXPECT=/a,/b` it stops collecting as soon as those nodes (and loggers of
 //! their base names) were all seen. The e2e tests run it inside the private network namespace
 //! only (it opens DDS with the environment's discovery settings).
@@ -19,8 +20,9 @@ use ros2_client::entities_info::ParticipantEntitiesInfo;
 use ros2_client::parameters::raw;
 use ros2_client::qos::History;
 use ros2_client::rcl_interfaces::{
-    GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
-    SetParametersRequest, SetParametersResponse,
+    DescribeParametersRequest, DescribeParametersResponse, GetParameterTypesRequest,
+    GetParameterTypesResponse, GetParametersRequest, GetParametersResponse, ListParametersRequest,
+    ListParametersResponse, SetParametersRequest, SetParametersResponse,
 };
 use ros2_client::{Name, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
 
@@ -69,6 +71,24 @@ async fn main() {
             ServiceMapping::Enhanced,
             &name("get_parameters"),
             &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            q.clone(),
+            q.clone(),
+        )
+        .expect("client");
+    let types = node
+        .create_client::<GetParameterTypesRequest, GetParameterTypesResponse>(
+            ServiceMapping::Enhanced,
+            &name("get_parameter_types"),
+            &ServiceTypeName::new("rcl_interfaces", "GetParameterTypes"),
+            q.clone(),
+            q.clone(),
+        )
+        .expect("client");
+    let describe = node
+        .create_client::<DescribeParametersRequest, DescribeParametersResponse>(
+            ServiceMapping::Enhanced,
+            &name("describe_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "DescribeParameters"),
             q.clone(),
             q.clone(),
         )
@@ -175,6 +195,38 @@ async fn main() {
     .and_then(|r| r.ok())
     .map(|r| r.values.iter().map(value_text).collect::<Vec<_>>())
     .unwrap_or_default();
+    let _ = tokio::time::timeout(timeout, types.wait_for_service(&node)).await;
+    let type_codes = tokio::time::timeout(
+        timeout,
+        types.async_call_service(GetParameterTypesRequest {
+            names: params.clone(),
+        }),
+    )
+    .await
+    .ok()
+    .and_then(|r| r.ok())
+    .map(|r| r.values)
+    .unwrap_or_default();
+    let _ = tokio::time::timeout(timeout, describe.wait_for_service(&node)).await;
+    let descriptors = tokio::time::timeout(
+        timeout,
+        describe.async_call_service(DescribeParametersRequest {
+            names: params.clone(),
+        }),
+    )
+    .await
+    .ok()
+    .and_then(|r| r.ok())
+    .map(|r| {
+        r.values
+            .iter()
+            .map(|d| {
+                serde_json::json!({"name": d.name, "type": d.r#type, "read_only": d.read_only,
+                    "description": d.description})
+            })
+            .collect::<Vec<_>>()
+    })
+    .unwrap_or_default();
     let mut set_result = serde_json::Value::Null;
     if let Some(first) = params.first() {
         let _ = tokio::time::timeout(timeout, set.wait_for_service(&node)).await;
@@ -212,6 +264,8 @@ async fn main() {
             .zip(values)
             .map(|(k, v)| (k.clone(), serde_json::Value::from(v)))
             .collect::<serde_json::Map<_, _>>(),
+        "types": type_codes,
+        "descriptors": descriptors,
         "set": set_result,
     });
     println!("{out}");
