@@ -13,6 +13,7 @@
 //! * [`qos`]: the QoS profile of every topic; [`topics`]: the topic names;
 //! * [`node`]: node creation, typed publishers/subscriptions, forwarding into channels;
 //! * [`logging`]: stderr + `/rosout`, rate-limited warnings;
+//! * [`matched`]: which writers have matched readers (plant_sim skips unread viewer writes);
 //! * [`convert`]: messages <-> `formation_core` values, stamps <-> steps, input validation;
 //! * [`load`]: configuration files and agent selections with errors naming file/field/agent;
 //! * [`record`]: the run figures of `formation_core::sim`, for the plant's CSV and summary;
@@ -28,6 +29,7 @@ pub mod counters;
 pub mod error;
 pub mod load;
 pub mod logging;
+pub mod matched;
 pub mod node;
 pub mod param_services;
 pub mod params;

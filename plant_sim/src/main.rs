@@ -42,6 +42,7 @@ use formation_ros::context::{create_context, DdsEnv};
 use formation_ros::convert::{self, StepClock};
 use formation_ros::counters::Counters;
 use formation_ros::logging::Logger;
+use formation_ros::matched::Subscribers;
 use formation_ros::node::{self, RosNode};
 use formation_ros::ros_args::CommandLine;
 use formation_ros::settings::{self, Kind, Settings, Spec};
@@ -167,6 +168,9 @@ struct Bag {
     seconds: f64,
 }
 
+/// A published message waiting to be written to the recording.
+type Queued = Box<dyn FnOnce(&mut Bag) -> Result<()>>;
+
 fn nanos(t: &Time) -> u64 {
     u64::try_from(t.to_nanos()).unwrap_or(0)
 }
@@ -183,27 +187,54 @@ struct Io {
     odom_every: u64,
     markers_every: u64,
     inject: Option<u64>,
+    /// Which writers have matched readers (viewer topics are not written to DDS without one).
+    subscribers: Subscribers,
+    /// Publish the steering point before the sensors (lockstep), or after them (real time).
+    steering_first: bool,
     log: std::sync::Arc<Logger>,
 }
 
 impl Io {
-    /// Records `msg` (stamped `stamp`) on the channel `pick` chooses, then publishes it.
-    fn emit<T: RosMessage + std::fmt::Debug>(
+    /// Publishes `msg` (stamped `stamp`) and, when recording, queues it for the channel `pick`
+    /// chooses: the queue is written by [`Io::record_queued`] once every input of the step is
+    /// out, so that the recording is not on the step's critical path. A `viewer` message
+    /// (odometry, markers, `/clock`) is recorded but not written to DDS while no reader is
+    /// matched (`formation_ros::matched`: such writes cost a third of the N = 50 step rate).
+    #[allow(clippy::too_many_arguments)]
+    fn emit<T: RosMessage + Clone + std::fmt::Debug + 'static>(
         &self,
         what: &str,
         publisher: &Publisher<T>,
-        pick: impl Fn(&Channels) -> &Channel<T>,
+        pick: impl Fn(&Channels) -> &Channel<T> + 'static,
         stamp: Time,
         msg: T,
         c: &mut Counters,
-    ) -> Result<()> {
-        if let Some(bag) = self.bag.borrow_mut().as_mut() {
-            let t = Instant::now();
-            let ns = nanos(&stamp);
-            bag.rec.write(pick(&bag.ch), ns, ns, &msg)?;
-            bag.seconds += t.elapsed().as_secs_f64();
+        queue: &mut Vec<Queued>,
+        viewer: bool,
+    ) {
+        if self.bag.borrow().is_some() {
+            let m = msg.clone();
+            queue.push(Box::new(move |bag: &mut Bag| {
+                let ns = nanos(&stamp);
+                bag.rec.write(pick(&bag.ch), ns, ns, &m)
+            }));
+        }
+        if viewer && !self.subscribers.any(&publisher.guid()) {
+            c.bump("viewer_writes_without_subscriber");
+            return;
         }
         self.warn_publish(what, publisher.publish(msg), c);
+    }
+
+    /// Writes the queued messages of [`Io::emit`] to the recording, in publication order.
+    fn record_queued(&self, queue: Vec<Queued>) -> Result<()> {
+        if let Some(bag) = self.bag.borrow_mut().as_mut() {
+            let t = Instant::now();
+            for q in queue {
+                q(bag)?;
+            }
+            bag.seconds += t.elapsed().as_secs_f64();
+        }
         Ok(())
     }
 
@@ -243,17 +274,16 @@ impl Io {
         }
     }
 
-    /// Publishes the clock, every sensor and the steering point for step k.
+    /// Publishes the inputs of step k, then records them. Lockstep: the steering point first,
+    /// because plant -> pilot -> agents -> plant is the longest path of a step (this order
+    /// took the paper's case from about 2200 to 3300 steps/s). Real time: the sensors first,
+    /// so that the pilot's answer to step k reaches the agents after they computed step k and
+    /// every agent holds the same steering command (that of step k-1); published first, it
+    /// raced the measurements and agents of one step held different commands. Then `/clock`
+    /// and the odometry, which nothing in the loop waits for.
     fn publish_inputs(&self, k: u64, plant: &Plant, c: &mut Counters) -> Result<()> {
         let stamp = self.clock.stamp(k);
-        self.emit(
-            "/clock",
-            &self.clock_pub,
-            |ch| &ch.clock,
-            stamp,
-            Clock { clock: stamp },
-            c,
-        )?;
+        let mut queue: Vec<Queued> = Vec::new();
         let (ps, vs) = plant.steering_point();
         if self.inject == Some(k) {
             if let Some(p) = self.measurements.first() {
@@ -265,7 +295,9 @@ impl Io {
                     stamp,
                     convert::measurement_msg(stamp, &nan),
                     c,
-                )?;
+                    &mut queue,
+                    false,
+                );
             }
             let bad = convert::odometry(stamp, "steering_point", &V3::new(f64::NAN, 0.0, 0.0), &vs);
             self.emit(
@@ -275,13 +307,34 @@ impl Io {
                 stamp,
                 bad,
                 c,
-            )?;
+                &mut queue,
+                false,
+            );
             c.bump("injected_nan");
             let (i, j) = self.edges[0];
             self.log.warn(&format!(
                 "test: injected a NaN measurement on {} and a NaN steering point at step {k}",
                 topics::relative_position(i + 1, j + 1)
             ));
+        }
+        let steering_point = convert::odometry(stamp, "steering_point", &ps, &vs);
+        let mut steering_point = Some(steering_point);
+        let mut emit_steering_point = |c: &mut Counters, queue: &mut Vec<Queued>| {
+            if let Some(m) = steering_point.take() {
+                self.emit(
+                    "the steering point",
+                    &self.steering_point,
+                    |ch| &ch.steering_point,
+                    stamp,
+                    m,
+                    c,
+                    queue,
+                    false,
+                );
+            }
+        };
+        if self.steering_first {
+            emit_steering_point(c, &mut queue);
         }
         let mut by_agent: BTreeMap<usize, Vec<(usize, V3<f64>)>> = BTreeMap::new();
         for (ei, (e, pubr)) in self.edges.iter().zip(&self.measurements).enumerate() {
@@ -296,20 +349,25 @@ impl Io {
             self.emit(
                 "a measurement",
                 pubr,
-                |ch| &ch.measurements[ei],
+                move |ch| &ch.measurements[ei],
                 stamp,
                 convert::measurement_msg(stamp, &d),
                 c,
-            )?;
+                &mut queue,
+                false,
+            );
         }
+        emit_steering_point(c, &mut queue);
         self.emit(
-            "the steering point",
-            &self.steering_point,
-            |ch| &ch.steering_point,
+            "/clock",
+            &self.clock_pub,
+            |ch| &ch.clock,
             stamp,
-            convert::odometry(stamp, "steering_point", &ps, &vs),
+            Clock { clock: stamp },
             c,
-        )?;
+            &mut queue,
+            true,
+        );
         if self.odom_every > 0 && k.is_multiple_of(self.odom_every) {
             for (i, p) in self.odom.iter().enumerate() {
                 let o = convert::odometry(
@@ -318,10 +376,19 @@ impl Io {
                     &plant.positions()[i],
                     &plant.velocities()[i],
                 );
-                self.emit("odometry", p, |ch| &ch.odom[i], stamp, o, c)?;
+                self.emit(
+                    "odometry",
+                    p,
+                    move |ch| &ch.odom[i],
+                    stamp,
+                    o,
+                    c,
+                    &mut queue,
+                    true,
+                );
             }
         }
-        Ok(())
+        self.record_queued(queue)
     }
 
     fn publish_markers(
@@ -401,6 +468,7 @@ impl Io {
                 ),
             ],
         };
+        let mut queue: Vec<Queued> = Vec::new();
         self.emit(
             "markers",
             &self.markers,
@@ -408,7 +476,10 @@ impl Io {
             self.clock.stamp(k),
             array,
             c,
-        )
+            &mut queue,
+            true,
+        );
+        self.record_queued(queue)
     }
 }
 
@@ -516,6 +587,8 @@ async fn run() -> Result<()> {
 
     let env = DdsEnv::from_env()?;
     let ctx = create_context(&env)?;
+    // before any writer exists, so that no match is missed
+    let subscribers = Subscribers::track(&ctx);
     let mut rn = RosNode::new(&ctx, &ns, &name, &cl.ros, &settings, &[])?;
     let log = rn.log.clone();
     log.info(&env.describe());
@@ -596,6 +669,8 @@ async fn run() -> Result<()> {
         odom_every,
         markers_every,
         inject: u64::try_from(settings.integer("inject_nan_at")).ok(),
+        steering_first: !realtime,
+        subscribers,
         log: log.clone(),
     };
 

@@ -111,6 +111,13 @@ fn check_recording(run: &formation_e2e::Run, csv: &str, steps: u64) {
     let errs = run.svg("formation_errors.svg");
     assert_eq!(errs.matches(r#"<path class="edge""#).count(), edges);
     let s = run.summary();
+    // nobody subscribed to the viewer topics in this run: plant_sim recorded every odometry,
+    // /clock and marker message above but wrote none of them to DDS (formation_ros::matched)
+    assert_eq!(
+        s["counters"]["viewer_writes_without_subscriber"],
+        (steps + 1) * (n as u64 + 1) + steps / 10 + 1,
+        "{s}"
+    );
     eprintln!(
         "e2e recording: {} messages, {} bytes, {:.3} s writing",
         msgs.len(),
