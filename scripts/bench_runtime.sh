@@ -24,14 +24,15 @@
 # lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
 # node's spinner 6 service readers and a /clock reader, and RustDDS matches every received
 # submessage against every reader of the participant). FORMATION_BIN_DIR=DIR benchmarks the
-# node binaries in DIR instead of target/release (no build).
+# node binaries in DIR instead of target/release (no build). BENCH_PLANT_ARGS="..." adds arguments
+# to every plant_sim (ablations, e.g. "--odom-every 0 --record false").
 #
-# Defaults: R=5, S4=2000, S50=2500, T=10, N=2000, out target/bench. Needs root (unshare -n).
+# Defaults: R=5, S4=10000, S50=2500, T=10, N=2000, out target/bench. Needs root (unshare -n).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 REPEATS=5
-STEPS4=2000
+STEPS4=10000
 STEPS50=2500
 RT_SECONDS=10
 SAMPLES=2000
@@ -126,7 +127,7 @@ run_formation() { # ... [agent args]
     fi
     local duration
     duration=$(awk -v s="$steps" -v dt="$dt" 'BEGIN{printf "%.6f", s*dt}')
-    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" >"$dir/logs/plant_sim.log" 2>&1 &
+    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" ${BENCH_PLANT_ARGS:-} >"$dir/logs/plant_sim.log" 2>&1 &
     local plant=$!
     PIDS+=($plant)
     # CPU of the agent processes in the stepping phase only (not start-up and discovery): from
@@ -222,6 +223,11 @@ lockstep() { # label config gains scenario steps per_process agents target tag [
 if want lock4; then
     lockstep "lockstep N=4 (paper sim1, 4 agent processes, $STEPS4 steps)" config/paper_case.yaml \
         config/gains_paper.yaml sim1 "$STEPS4" 1 4 2000 lock4
+fi
+if want lock4np; then
+    lockstep "lockstep N=4, agents without parameter services (--parameter-services false)" \
+        config/paper_case.yaml config/gains_paper.yaml sim1 "$STEPS4" 1 4 2000 lock4np \
+        "--parameter-services false"
 fi
 if want lock50; then
     lockstep "lockstep N=50 (bench_ring50, 1 agent process, $STEPS50 steps)" config/bench_ring50.yaml \
