@@ -21,6 +21,15 @@ cargo test --release --workspace 2>&1 | tee target/cargo-test.log
 # the log's summary lines: fail if any test binary reported failures (tee hides the status)
 if grep -q "^test result: FAILED" target/cargo-test.log; then exit 1; fi
 
+echo "== vendored RustDDS (vendor/rustdds, patched): its own unit tests, with the tests of both patches"
+# built outside the namespace (it downloads its dev-dependencies), run inside it (some open
+# sockets); its own target directory, and upstream's warnings capped (not our code to lint)
+rustdds_target="$PWD/target/vendor-rustdds"
+CARGO_TARGET_DIR="$rustdds_target" RUSTFLAGS="--cap-lints allow" cargo test --release -q \
+  --manifest-path vendor/rustdds/Cargo.toml --lib --no-run
+CARGO_TARGET_DIR="$rustdds_target" RUSTFLAGS="--cap-lints allow" tests/e2e/run.sh --netns \
+  cargo test --release -q --offline --manifest-path vendor/rustdds/Cargo.toml --lib
+
 if [ -x tests/cdr_interop/run.sh ]; then
   echo "== CDR interop against rosbags (independent encoder)"
   bash tests/cdr_interop/run.sh
