@@ -232,64 +232,41 @@ pub fn spawn(node: &mut Node, fqn: &str, table: ParameterTable, log: Arc<Logger>
                 || format!("{fqn}/{what}: {e}"),
             )
         };
+        // one request in, one reply out; a malformed request is logged and answered by
+        // nothing (the client times out), as rclcpp does
+        macro_rules! answer {
+            ($r:expr, $server:ident, $what:literal, |$req:pat_param| $reply:expr) => {
+                match $r {
+                    Ok((id, $req)) => {
+                        if let Err(e) = $server.async_send_response(id, $reply).await {
+                            warn(concat!($what, " reply"), format!("{e:?}"));
+                        }
+                    }
+                    Err(e) => warn(concat!($what, " request"), format!("{e:?}")),
+                }
+            };
+        }
         loop {
-            // each arm: one request in, one reply out; a malformed request is logged and
-            // answered by nothing (the client times out), as rclcpp does
             futures::select! {
-                r = list_rq.select_next_some() => match r {
-                    Ok((id, ListParametersRequest { prefixes, depth })) => {
-                        let result = table.list(&prefixes, depth);
-                        if let Err(e) = list.async_send_response(id, ListParametersResponse { result }).await {
-                            warn("list_parameters reply", format!("{e:?}"));
-                        }
-                    }
-                    Err(e) => warn("list_parameters request", format!("{e:?}")),
-                },
-                r = get_rq.select_next_some() => match r {
-                    Ok((id, GetParametersRequest { names })) => {
-                        let values = table.get_many(&names);
-                        if let Err(e) = get.async_send_response(id, GetParametersResponse { values }).await {
-                            warn("get_parameters reply", format!("{e:?}"));
-                        }
-                    }
-                    Err(e) => warn("get_parameters request", format!("{e:?}")),
-                },
-                r = types_rq.select_next_some() => match r {
-                    Ok((id, GetParameterTypesRequest { names })) => {
-                        let values = table.types(&names);
-                        if let Err(e) = types.async_send_response(id, GetParameterTypesResponse { values }).await {
-                            warn("get_parameter_types reply", format!("{e:?}"));
-                        }
-                    }
-                    Err(e) => warn("get_parameter_types request", format!("{e:?}")),
-                },
-                r = describe_rq.select_next_some() => match r {
-                    Ok((id, DescribeParametersRequest { names })) => {
-                        let values = table.describe(&names);
-                        if let Err(e) = describe.async_send_response(id, DescribeParametersResponse { values }).await {
-                            warn("describe_parameters reply", format!("{e:?}"));
-                        }
-                    }
-                    Err(e) => warn("describe_parameters request", format!("{e:?}")),
-                },
-                r = set_rq.select_next_some() => match r {
-                    Ok((id, SetParametersRequest { parameter })) => {
-                        let results = table.set_many(&parameter);
-                        if let Err(e) = set.async_send_response(id, SetParametersResponse { results }).await {
-                            warn("set_parameters reply", format!("{e:?}"));
-                        }
-                    }
-                    Err(e) => warn("set_parameters request", format!("{e:?}")),
-                },
-                r = set_atomically_rq.select_next_some() => match r {
-                    Ok((id, SetParametersRequest { parameter })) => {
-                        let result = table.set_atomically(&parameter);
-                        if let Err(e) = set_atomically.async_send_response(id, SetParametersAtomicallyResponse { result }).await {
-                            warn("set_parameters_atomically reply", format!("{e:?}"));
-                        }
-                    }
-                    Err(e) => warn("set_parameters_atomically request", format!("{e:?}")),
-                },
+                r = list_rq.select_next_some() => answer!(r, list, "list_parameters",
+                    |ListParametersRequest { prefixes, depth }|
+                    ListParametersResponse { result: table.list(&prefixes, depth) }),
+                r = get_rq.select_next_some() => answer!(r, get, "get_parameters",
+                    |GetParametersRequest { names }|
+                    GetParametersResponse { values: table.get_many(&names) }),
+                r = types_rq.select_next_some() => answer!(r, types, "get_parameter_types",
+                    |GetParameterTypesRequest { names }|
+                    GetParameterTypesResponse { values: table.types(&names) }),
+                r = describe_rq.select_next_some() => answer!(r, describe, "describe_parameters",
+                    |DescribeParametersRequest { names }|
+                    DescribeParametersResponse { values: table.describe(&names) }),
+                r = set_rq.select_next_some() => answer!(r, set, "set_parameters",
+                    |SetParametersRequest { parameter }|
+                    SetParametersResponse { results: table.set_many(&parameter) }),
+                r = set_atomically_rq.select_next_some() => answer!(r, set_atomically,
+                    "set_parameters_atomically",
+                    |SetParametersRequest { parameter }|
+                    SetParametersAtomicallyResponse { result: table.set_atomically(&parameter) }),
                 complete => break,
             }
         }
