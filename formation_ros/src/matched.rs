@@ -5,9 +5,11 @@
 //! nobody would receive, is skipped. Volatile topics keep no history for a late joiner, so a
 //! viewer that subscribes later sees exactly what it would have seen otherwise.
 //!
-//! Why: RustDDS wakes its event loop for every write, matched or not. At N = 50 the 50
-//! odometry writes per step nobody read cost plant_sim about a third of the lockstep step rate
-//! (README, "Runtime benchmarks").
+//! Why: RustDDS serialises every write and wakes its event loop for it, matched or not, and
+//! plant_sim writes N odometry messages per step. Measured honestly: the saving is within the
+//! run-to-run noise of the lockstep benchmark (README, "Runtime benchmarks"); what made
+//! `--odom-every 0` a third faster at N = 50 is building and recording the messages, which
+//! this does not skip.
 //!
 //! Precondition: this is the only consumer of the participant's status events (the nodes of
 //! this project do not run ros2-client's spinner, which would consume them too); start it

@@ -10,9 +10,10 @@
 //! nodes take time from message stamps, never from `/clock`, yet each spinner's `/clock` reader
 //! woke its node at every simulated step (plant_sim publishes `/clock` at every step): in a
 //! lockstep run of the paper's case that cost about a quarter of the steps per second
-//! (README, "Runtime benchmarks"). These services answer exactly what the spinner answered
-//! (same service names, types, QoS and request/reply mapping), from a fixed table, with the
-//! settings' help text as descriptions.
+//! (README, "Runtime benchmarks"). These services have the spinner's service names, types,
+//! QoS and request/reply mapping, and answer from a fixed table; unlike the spinner's, their
+//! descriptors say `read_only: true` and carry the settings' help text, and `use_sim_time`
+//! is read-only like everything else.
 //!
 //! The answers are pure functions of the table ([`ParameterTable`]), unit-tested here; the
 //! served task only moves requests and replies.

@@ -199,7 +199,7 @@ impl Io {
     /// chooses: the queue is written by [`Io::record_queued`] once every input of the step is
     /// out, so that the recording is not on the step's critical path. A `viewer` message
     /// (odometry, markers, `/clock`) is recorded but not written to DDS while no reader is
-    /// matched (`formation_ros::matched`: such writes cost a third of the N = 50 step rate).
+    /// matched (`formation_ros::matched`).
     #[allow(clippy::too_many_arguments)]
     fn emit<T: RosMessage + Clone + std::fmt::Debug + 'static>(
         &self,
@@ -317,21 +317,17 @@ impl Io {
                 topics::relative_position(i + 1, j + 1)
             ));
         }
-        let steering_point = convert::odometry(stamp, "steering_point", &ps, &vs);
-        let mut steering_point = Some(steering_point);
-        let mut emit_steering_point = |c: &mut Counters, queue: &mut Vec<Queued>| {
-            if let Some(m) = steering_point.take() {
-                self.emit(
-                    "the steering point",
-                    &self.steering_point,
-                    |ch| &ch.steering_point,
-                    stamp,
-                    m,
-                    c,
-                    queue,
-                    false,
-                );
-            }
+        let emit_steering_point = |c: &mut Counters, queue: &mut Vec<Queued>| {
+            self.emit(
+                "the steering point",
+                &self.steering_point,
+                |ch| &ch.steering_point,
+                stamp,
+                convert::odometry(stamp, "steering_point", &ps, &vs),
+                c,
+                queue,
+                false,
+            )
         };
         if self.steering_first {
             emit_steering_point(c, &mut queue);
@@ -357,7 +353,9 @@ impl Io {
                 false,
             );
         }
-        emit_steering_point(c, &mut queue);
+        if !self.steering_first {
+            emit_steering_point(c, &mut queue);
+        }
         self.emit(
             "/clock",
             &self.clock_pub,

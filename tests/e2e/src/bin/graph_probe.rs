@@ -24,7 +24,9 @@ use ros2_client::rcl_interfaces::{
     GetParameterTypesResponse, GetParametersRequest, GetParametersResponse, ListParametersRequest,
     ListParametersResponse, SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{Name, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
+use ros2_client::{
+    Client, Message, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName,
+};
 
 fn value_text(v: &raw::ParameterValue) -> String {
     match v.ptype {
@@ -34,6 +36,39 @@ fn value_text(v: &raw::ParameterValue) -> String {
         4 => v.string_value.clone(),
         t => format!("<type {t}>"),
     }
+}
+
+/// A client of `target`'s `service` (`rcl_interfaces/srv/TYPE`), as `ros2 param` makes one.
+fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    node: &mut Node,
+    target: &str,
+    service: &str,
+    type_name: &str,
+) -> Client<Req, Resp> {
+    let q = QosProfile::publisher_default().history(History::KeepLast { depth: 1 });
+    node.create_client(
+        ServiceMapping::Enhanced,
+        &Name::new(target, service).unwrap(),
+        &ServiceTypeName::new("rcl_interfaces", type_name),
+        q.clone(),
+        q,
+    )
+    .expect("client")
+}
+
+/// Waits (10 s at most) for the service, then calls it (10 s at most); `None` on a timeout or
+/// an error.
+async fn call<Req: Message + 'static, Resp: Message + 'static>(
+    client: &Client<Req, Resp>,
+    node: &Node,
+    request: Req,
+) -> Option<Resp> {
+    let timeout = Duration::from_secs(10);
+    let _ = tokio::time::timeout(timeout, client.wait_for_service(node)).await;
+    tokio::time::timeout(timeout, client.async_call_service(request))
+        .await
+        .ok()
+        .and_then(|r| r.ok())
 }
 
 #[tokio::main(flavor = "current_thread")]
@@ -55,53 +90,36 @@ async fn main() {
                 .read_rosout(true),
         )
         .expect("node");
-    let q = QosProfile::publisher_default().history(History::KeepLast { depth: 1 });
-    let name = |s: &str| Name::new(&target, s).unwrap();
-    let list = node
-        .create_client::<ListParametersRequest, ListParametersResponse>(
-            ServiceMapping::Enhanced,
-            &name("list_parameters"),
-            &ServiceTypeName::new("rcl_interfaces", "ListParameters"),
-            q.clone(),
-            q.clone(),
-        )
-        .expect("client");
-    let get = node
-        .create_client::<GetParametersRequest, GetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &name("get_parameters"),
-            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-            q.clone(),
-            q.clone(),
-        )
-        .expect("client");
-    let types = node
-        .create_client::<GetParameterTypesRequest, GetParameterTypesResponse>(
-            ServiceMapping::Enhanced,
-            &name("get_parameter_types"),
-            &ServiceTypeName::new("rcl_interfaces", "GetParameterTypes"),
-            q.clone(),
-            q.clone(),
-        )
-        .expect("client");
-    let describe = node
-        .create_client::<DescribeParametersRequest, DescribeParametersResponse>(
-            ServiceMapping::Enhanced,
-            &name("describe_parameters"),
-            &ServiceTypeName::new("rcl_interfaces", "DescribeParameters"),
-            q.clone(),
-            q.clone(),
-        )
-        .expect("client");
-    let set = node
-        .create_client::<SetParametersRequest, SetParametersResponse>(
-            ServiceMapping::Enhanced,
-            &name("set_parameters"),
-            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
-            q.clone(),
-            q,
-        )
-        .expect("client");
+    let list = client::<ListParametersRequest, ListParametersResponse>(
+        &mut node,
+        &target,
+        "list_parameters",
+        "ListParameters",
+    );
+    let get = client::<GetParametersRequest, GetParametersResponse>(
+        &mut node,
+        &target,
+        "get_parameters",
+        "GetParameters",
+    );
+    let types = client::<GetParameterTypesRequest, GetParameterTypesResponse>(
+        &mut node,
+        &target,
+        "get_parameter_types",
+        "GetParameterTypes",
+    );
+    let describe = client::<DescribeParametersRequest, DescribeParametersResponse>(
+        &mut node,
+        &target,
+        "describe_parameters",
+        "DescribeParameters",
+    );
+    let set = client::<SetParametersRequest, SetParametersResponse>(
+        &mut node,
+        &target,
+        "set_parameters",
+        "SetParameters",
+    );
     tokio::spawn(node.spinner().expect("spinner").spin());
 
     // ros_discovery_info: transient local, one sample per participant listing all its nodes
@@ -169,54 +187,45 @@ async fn main() {
     }
     let nodes = node_names();
 
-    let timeout = Duration::from_secs(10);
-    let _ = tokio::time::timeout(timeout, list.wait_for_service(&node)).await;
-    let names = tokio::time::timeout(
-        timeout,
-        list.async_call_service(ListParametersRequest {
+    let names = call(
+        &list,
+        &node,
+        ListParametersRequest {
             prefixes: vec![],
             depth: 0,
-        }),
+        },
     )
     .await
-    .ok()
-    .and_then(|r| r.ok())
     .map(|r| r.result.names)
     .unwrap_or_default();
-    let _ = tokio::time::timeout(timeout, get.wait_for_service(&node)).await;
-    let values = tokio::time::timeout(
-        timeout,
-        get.async_call_service(GetParametersRequest {
+    let values = call(
+        &get,
+        &node,
+        GetParametersRequest {
             names: params.clone(),
-        }),
+        },
     )
     .await
-    .ok()
-    .and_then(|r| r.ok())
     .map(|r| r.values.iter().map(value_text).collect::<Vec<_>>())
     .unwrap_or_default();
-    let _ = tokio::time::timeout(timeout, types.wait_for_service(&node)).await;
-    let type_codes = tokio::time::timeout(
-        timeout,
-        types.async_call_service(GetParameterTypesRequest {
+    let type_codes = call(
+        &types,
+        &node,
+        GetParameterTypesRequest {
             names: params.clone(),
-        }),
+        },
     )
     .await
-    .ok()
-    .and_then(|r| r.ok())
     .map(|r| r.values)
     .unwrap_or_default();
-    let _ = tokio::time::timeout(timeout, describe.wait_for_service(&node)).await;
-    let descriptors = tokio::time::timeout(
-        timeout,
-        describe.async_call_service(DescribeParametersRequest {
+    let descriptors = call(
+        &describe,
+        &node,
+        DescribeParametersRequest {
             names: params.clone(),
-        }),
+        },
     )
     .await
-    .ok()
-    .and_then(|r| r.ok())
     .map(|r| {
         r.values
             .iter()
@@ -229,7 +238,6 @@ async fn main() {
     .unwrap_or_default();
     let mut set_result = serde_json::Value::Null;
     if let Some(first) = params.first() {
-        let _ = tokio::time::timeout(timeout, set.wait_for_service(&node)).await;
         let value = raw::ParameterValue {
             ptype: 4,
             boolean_value: false,
@@ -248,7 +256,7 @@ async fn main() {
                 value,
             }],
         };
-        if let Ok(Ok(r)) = tokio::time::timeout(timeout, set.async_call_service(req)).await {
+        if let Some(r) = call(&set, &node, req).await {
             if let Some(res) = r.results.first() {
                 set_result =
                     serde_json::json!({"successful": res.successful, "reason": res.reason});
