@@ -1,7 +1,7 @@
 //! A ROS 2 node of this project: name and namespace from `--ros-args -r`, settings declared as
 //! read-only parameters (served by [`crate::param_services`], not by ros2-client's spinner), a
-//! logger, and typed publishers/subscriptions on absolute topic names (remapped by
-//! `-r FROM:=TO`).
+//! logger, and typed publishers/subscriptions on topic names resolved in the node's namespace
+//! (relative names) and remapped by `-r FROM:=TO`.
 
 use std::sync::Arc;
 
@@ -93,9 +93,21 @@ impl RosNode {
         fqn(&self.namespace, &self.name)
     }
 
-    /// The topic name after `-r` remapping.
+    /// The node's namespace (`/` or `/team_a`).
+    pub fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    /// The fully resolved topic name: a relative `topic` in the node's namespace
+    /// ([`topics::resolve`]), then `-r` remapping.
     pub fn resolve(&self, topic: &str) -> String {
-        self.ros.remap_topic(topic, &self.name, &self.namespace)
+        let absolute = topics::resolve(&self.namespace, topic);
+        self.ros.remap_topic(&absolute, &self.name, &self.namespace)
+    }
+
+    /// Frame id of `name` (`agent_1`, `formation`) in the node's namespace ([`topics::frame`]).
+    pub fn frame(&self, name: &str) -> String {
+        topics::frame(&self.namespace, name)
     }
 
     fn topic<T: RosMessage>(
@@ -121,7 +133,7 @@ impl RosNode {
         let t = self.topic::<T>(topic, &qos)?;
         self.node
             .create_publisher(&t, Some(qos))
-            .map_err(|e| Error::dds(format!("publisher on {topic}: {e:?}")))
+            .map_err(|e| Error::dds(format!("publisher on {}: {e:?}", self.resolve(topic))))
     }
 
     /// A subscription to `T` on `topic` with `qos`.
@@ -133,7 +145,7 @@ impl RosNode {
         let t = self.topic::<T>(topic, &qos)?;
         self.node
             .create_subscription(&t, Some(qos))
-            .map_err(|e| Error::dds(format!("subscription to {topic}: {e:?}")))
+            .map_err(|e| Error::dds(format!("subscription to {}: {e:?}", self.resolve(topic))))
     }
 
     /// Starts the node's parameter services (`ros2 param ...`) as a tokio task.

@@ -58,6 +58,27 @@ pub const OPERATOR: QosProfile = VIEWER;
 /// `/diagnostics`: reliable, volatile, keep last 10 (what `diagnostic_updater` publishes with).
 pub const DIAGNOSTICS: QosProfile = VIEWER;
 
+/// `/tf`: rclcpp's `DynamicBroadcasterQoS` (what `tf2_ros::TransformBroadcaster` publishes
+/// with and `tf2_ros::TransformListener` requests): reliable, volatile, keep last 100.
+pub const TF: QosProfile = QosProfile::publisher_default()
+    .reliability(Reliability::Reliable {
+        when_full: WhenFull::Wait(std::time::Duration::from_millis(10)),
+    })
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 100 });
+
+/// Readers of robots' own topics (`agent_<i>/pose`, `agent_<i>/odom` with `--sensing poses |
+/// odometry`, the pilot's `--steering-point poses | odometry`): best effort, volatile, keep
+/// last 5, which matches any publisher (a best-effort reader matches reliable and best-effort
+/// writers, volatile matches any durability): motion-capture drivers and robot bases publish
+/// with either.
+pub const ROBOT_INPUT: QosProfile = REALTIME_SENSOR;
+
+/// Velocity commands to robots (`agent_<i>/cmd_vel`): ROS 2's default profile (reliable,
+/// volatile, keep last 10), which matches both the reliable readers of `diff_drive_controller`
+/// and `teleop`-style best-effort ones.
+pub const ROBOT_COMMAND: QosProfile = VIEWER;
+
 /// The readers of the lockstep topics: LOCKSTEP with a deeper reader cache (keep last 1024).
 /// A reader's KeepLast history is shared by every writer of the topic, so a burst of samples
 /// from someone else's writer (the fault-injection test sends 300 at once) would push the

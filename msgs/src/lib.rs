@@ -33,6 +33,9 @@
 //! | `/formation/steering` | [`SteeringCommand`] | pilot -> all agents |
 //! | `/formation/steering_point` | [`Odometry`] (p^s, v^s) | plant_sim -> pilot |
 //! | `/formation/markers` | [`MarkerArray`] | plant_sim -> RViz/Foxglove |
+//! | `agent_<i>/pose` | [`PoseStamped`] | a robot or motion capture -> agents, pilot (`--sensing poses`) |
+//! | `agent_<i>/cmd_vel` | [`Twist`] or [`TwistStamped`] (body frame) | agent i (`--output velocity/unicycle`) -> a robot |
+//! | `/tf` | [`TFMessage`] (`world -> <ns>/agent_<i>`, `world -> <ns>/formation`) | plant_sim -> RViz, tf2 |
 //! | `/clock` | [`Clock`] | plant_sim (simulated time) |
 //! | `/rosout` | [`Log`] | every node |
 //! | `/diagnostics` | [`DiagnosticArray`] (1 Hz of wall time, one status per node) | every node |
@@ -154,6 +157,11 @@ pub const MESSAGE_TYPES: &[MessageTypeInfo] = &[
     MessageTypeInfo::of::<Accel>(),
     MessageTypeInfo::of::<AccelStamped>(),
     MessageTypeInfo::of::<Vector3Stamped>(),
+    MessageTypeInfo::of::<PoseStamped>(),
+    MessageTypeInfo::of::<TwistStamped>(),
+    MessageTypeInfo::of::<Transform>(),
+    MessageTypeInfo::of::<TransformStamped>(),
+    MessageTypeInfo::of::<TFMessage>(),
     MessageTypeInfo::of::<Odometry>(),
     MessageTypeInfo::of::<Clock>(),
     MessageTypeInfo::of::<CompressedImage>(),
@@ -228,6 +236,21 @@ macro_rules! msg_text {
     };
     (Vector3Stamped) => {
         "std_msgs/Header header\ngeometry_msgs/Vector3 vector\n"
+    };
+    (PoseStamped) => {
+        "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+    };
+    (TwistStamped) => {
+        "std_msgs/Header header\ngeometry_msgs/Twist twist\n"
+    };
+    (Transform) => {
+        "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n"
+    };
+    (TransformStamped) => {
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"
+    };
+    (TFMessage) => {
+        "geometry_msgs/TransformStamped[] transforms\n"
     };
     (Odometry) => {
         "std_msgs/Header header\n\
@@ -910,6 +933,105 @@ pub mod geometry_msgs {
             self.vector.is_finite()
         }
     }
+
+    /// `geometry_msgs/msg/PoseStamped`: a robot's pose on `agent_<i>/pose` (as motion-capture
+    /// drivers publish it), in `header.frame_id` (the world frame).
+    #[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
+    pub struct PoseStamped {
+        /// Stamp (the robot's clock) and frame of the pose.
+        pub header: Header,
+        /// The pose.
+        pub pose: Pose,
+    }
+    ros_message!(
+        PoseStamped,
+        "geometry_msgs",
+        "PoseStamped",
+        [geometry_msgs Pose, geometry_msgs Point, geometry_msgs Quaternion, std_msgs Header, builtin_interfaces Time]
+    );
+
+    impl PoseStamped {
+        /// True when no component of the pose is NaN or infinite.
+        pub fn is_finite(&self) -> bool {
+            self.pose.is_finite()
+        }
+    }
+
+    /// `geometry_msgs/msg/TwistStamped`: a velocity command (`agent_<i>/cmd_vel` with
+    /// `--cmd-vel-stamped`, as Jazzy's diff_drive_controller takes it).
+    #[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
+    pub struct TwistStamped {
+        /// Stamp and frame of the twist (the robot's body frame).
+        pub header: Header,
+        /// The twist.
+        pub twist: Twist,
+    }
+    ros_message!(
+        TwistStamped,
+        "geometry_msgs",
+        "TwistStamped",
+        [geometry_msgs Twist, geometry_msgs Vector3, std_msgs Header, builtin_interfaces Time]
+    );
+
+    impl TwistStamped {
+        /// True when no component of the twist is NaN or infinite.
+        pub fn is_finite(&self) -> bool {
+            self.twist.is_finite()
+        }
+    }
+
+    /// `geometry_msgs/msg/Transform`: translation and rotation of a child frame in its parent.
+    #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+    pub struct Transform {
+        /// Translation, m.
+        pub translation: Vector3,
+        /// Rotation.
+        pub rotation: Quaternion,
+    }
+    ros_message!(
+        Transform,
+        "geometry_msgs",
+        "Transform",
+        [geometry_msgs Quaternion, geometry_msgs Vector3]
+    );
+
+    /// `geometry_msgs/msg/TransformStamped`: one edge of the TF tree.
+    #[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
+    pub struct TransformStamped {
+        /// Stamp and parent frame.
+        pub header: Header,
+        /// Child frame.
+        pub child_frame_id: String,
+        /// The child frame in the parent.
+        pub transform: Transform,
+    }
+    ros_message!(
+        TransformStamped,
+        "geometry_msgs",
+        "TransformStamped",
+        [geometry_msgs Transform, geometry_msgs Quaternion, geometry_msgs Vector3, std_msgs Header, builtin_interfaces Time]
+    );
+}
+
+/// `tf2_msgs`: the TF tree on `/tf`.
+pub mod tf2_msgs {
+    use serde::{Deserialize, Serialize};
+
+    use crate::geometry_msgs::TransformStamped;
+
+    /// `tf2_msgs/msg/TFMessage`: a batch of transforms on `/tf` (plant_sim: `world ->
+    /// <ns>/agent_<i>` and `world -> <ns>/formation`).
+    #[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
+    pub struct TFMessage {
+        /// The transforms.
+        pub transforms: Vec<TransformStamped>,
+    }
+    ros_message!(
+        TFMessage,
+        "tf2_msgs",
+        "TFMessage",
+        [geometry_msgs TransformStamped, geometry_msgs Transform, geometry_msgs Quaternion, geometry_msgs Vector3, std_msgs Header, builtin_interfaces Time]
+    );
 }
 
 /// `nav_msgs`: odometry.
@@ -1329,14 +1451,15 @@ pub use builtin_interfaces::{Duration, Time};
 pub use diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 pub use formation::SteeringCommand;
 pub use geometry_msgs::{
-    Accel, AccelStamped, Point, Pose, PoseWithCovariance, Quaternion, Twist, TwistWithCovariance,
-    Vector3, Vector3Stamped,
+    Accel, AccelStamped, Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, Transform,
+    TransformStamped, Twist, TwistStamped, TwistWithCovariance, Vector3, Vector3Stamped,
 };
 pub use nav_msgs::Odometry;
 pub use rcl_interfaces::Log;
 pub use rosgraph_msgs::Clock;
 pub use sensor_msgs::CompressedImage;
 pub use std_msgs::{ColorRGBA, Header};
+pub use tf2_msgs::TFMessage;
 pub use visualization_msgs::{Marker, MarkerArray, MeshFile, UVCoordinate};
 
 #[cfg(test)]

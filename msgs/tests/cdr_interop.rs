@@ -35,8 +35,9 @@ use std::{
 use formation_msgs::{
     Accel, AccelStamped, Clock, ColorRGBA, CompressedImage, DiagnosticArray, DiagnosticStatus,
     Duration, Header, KeyValue, Log, Marker, MarkerArray, MeshFile, Odometry, Point, Pose,
-    PoseWithCovariance, Quaternion, RosMessage, SteeringCommand, Time, Twist, TwistWithCovariance,
-    UVCoordinate, Vector3, Vector3Stamped, MESSAGE_TYPES, WORLD_FRAME,
+    PoseStamped, PoseWithCovariance, Quaternion, RosMessage, SteeringCommand, TFMessage, Time,
+    Transform, TransformStamped, Twist, TwistStamped, TwistWithCovariance, UVCoordinate, Vector3,
+    Vector3Stamped, MESSAGE_TYPES, WORLD_FRAME,
 };
 use rustdds::{
     bytes::Bytes,
@@ -262,6 +263,36 @@ fn samples() -> Vec<Sample> {
         ),
         sample(
             "basic",
+            PoseStamped {
+                header: header(1_765_800_000, 123_456_789, WORLD_FRAME),
+                pose: pose(),
+            },
+        ),
+        sample(
+            "basic",
+            TwistStamped {
+                header: header(7, 8, "team_a/agent_2"),
+                twist: twist(),
+            },
+        ),
+        sample("basic", transform()),
+        sample("basic", transform_stamped()),
+        sample(
+            "two",
+            TFMessage {
+                transforms: vec![
+                    transform_stamped(),
+                    TransformStamped {
+                        header: header(4, 0, WORLD_FRAME),
+                        child_frame_id: "formation".into(),
+                        transform: Transform::default(),
+                    },
+                ],
+            },
+        ),
+        sample("empty", TFMessage::default()),
+        sample(
+            "basic",
             Odometry {
                 header: header(100, 5, WORLD_FRAME),
                 child_frame_id: "agent_3".into(),
@@ -335,6 +366,21 @@ fn samples() -> Vec<Sample> {
         ),
         sample("empty", DiagnosticArray::default()),
     ]
+}
+
+fn transform() -> Transform {
+    Transform {
+        translation: Vector3::new(1.25, -3.5, 0.0),
+        rotation: Quaternion::new(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
+    }
+}
+
+fn transform_stamped() -> TransformStamped {
+    TransformStamped {
+        header: header(12, 500_000_000, WORLD_FRAME),
+        child_frame_id: "team_a/agent_1".into(),
+        transform: transform(),
+    }
 }
 
 fn diagnostic_status() -> DiagnosticStatus {

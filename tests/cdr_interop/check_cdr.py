@@ -98,6 +98,19 @@ class Builder:
             linear=self.vector3(0.5, -1.25, 0.0), angular=self.vector3(0.0, 0.0, 0.3)
         )
 
+    def transform(self) -> Any:
+        return self.t['geometry_msgs/msg/Transform'](
+            translation=self.vector3(1.25, -3.5, 0.0),
+            rotation=self.quaternion(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
+        )
+
+    def transform_stamped(self) -> Any:
+        return self.t['geometry_msgs/msg/TransformStamped'](
+            header=self.header(12, 500_000_000, 'world'),
+            child_frame_id='team_a/agent_1',
+            transform=self.transform(),
+        )
+
     def accel(self, linear: Any, angular: Any) -> Any:
         return self.t['geometry_msgs/msg/Accel'](linear=linear, angular=angular)
 
@@ -245,6 +258,28 @@ def samples(b: Builder) -> dict[str, Callable[[], Any]]:
         'geometry_msgs__msg__Vector3Stamped__basic': lambda: t['geometry_msgs/msg/Vector3Stamped'](
             header=b.header(2, 500_000_000, 'world'), vector=b.vector3(-1.0, 2.0, 0.0)
         ),
+        'geometry_msgs__msg__PoseStamped__basic': lambda: t['geometry_msgs/msg/PoseStamped'](
+            header=b.header(1_765_800_000, 123_456_789, 'world'), pose=b.pose()
+        ),
+        'geometry_msgs__msg__TwistStamped__basic': lambda: t['geometry_msgs/msg/TwistStamped'](
+            header=b.header(7, 8, 'team_a/agent_2'), twist=b.twist()
+        ),
+        'geometry_msgs__msg__Transform__basic': b.transform,
+        'geometry_msgs__msg__TransformStamped__basic': b.transform_stamped,
+        'tf2_msgs__msg__TFMessage__two': lambda: t['tf2_msgs/msg/TFMessage'](
+            transforms=[
+                b.transform_stamped(),
+                t['geometry_msgs/msg/TransformStamped'](
+                    header=b.header(4, 0, 'world'),
+                    child_frame_id='formation',
+                    transform=t['geometry_msgs/msg/Transform'](
+                        translation=b.vector3(0.0, 0.0, 0.0),
+                        rotation=b.quaternion(0.0, 0.0, 0.0, 1.0),
+                    ),
+                ),
+            ]
+        ),
+        'tf2_msgs__msg__TFMessage__empty': lambda: t['tf2_msgs/msg/TFMessage'](transforms=[]),
         'nav_msgs__msg__Odometry__basic': lambda: t['nav_msgs/msg/Odometry'](
             header=b.header(100, 5, 'world'),
             child_frame_id='agent_3',
