@@ -13,8 +13,14 @@
 #
 #   launch_scripts/run_formation.sh [--config C] [--gains G] [--scenario S] [--duration T]
 #       [--agents-per-process K] [--out DIR] [--realtime] [--network] [--bin-dir DIR]
-#       [--respawn [--respawn-delay S]]
+#       [--respawn [--respawn-delay S]] [--namespace /NS] [--no-clock]
 #       [--plant-args "..."] [--pilot-args "..."] [--agent-args "..."]
+#
+# --namespace /NS puts every node of the formation in the namespace /NS (`--ros-args -r
+# __ns:=/NS` on each): its topics become /NS/agent_<i>/..., /NS/formation/..., its frames
+# NS/agent_<i>, NS/formation, so several formations share one ROS domain; /clock, /tf,
+# /rosout and /diagnostics stay global. --no-clock: plant_sim does not publish /clock (only
+# one plant_sim of a domain may).
 #
 # --respawn (ROS 2 launch's `respawn`): an agent process or the pilot that dies is started
 # again after --respawn-delay seconds (default 1), with the same arguments, its log appended,
@@ -46,8 +52,10 @@ AGENT_ARGS=""
 RESPAWN=0
 RESPAWN_DELAY=1
 MAX_RESPAWNS=20
+NAMESPACE=""
+NO_CLOCK=0
 
-usage() { sed -n '2,31p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,37p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_formation: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -62,6 +70,8 @@ while [ $# -gt 0 ]; do
         --bin-dir) BIN="${2:?--bin-dir needs a directory}"; shift 2 ;;
         --respawn) RESPAWN=1; shift ;;
         --respawn-delay) RESPAWN_DELAY="${2:?--respawn-delay needs seconds}"; shift 2 ;;
+        --namespace) NAMESPACE="${2:?--namespace needs a namespace (/name)}"; shift 2 ;;
+        --no-clock) NO_CLOCK=1; shift ;;
         --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
         --pilot-args) PILOT_ARGS="${2?}"; shift 2 ;;
         --agent-args) AGENT_ARGS="${2?}"; shift 2 ;;
@@ -71,6 +81,10 @@ while [ $# -gt 0 ]; do
 done
 [[ "$K" =~ ^[1-9][0-9]*$ ]] || die "--agents-per-process must be a positive integer, got \`$K\`"
 [[ "$RESPAWN_DELAY" =~ ^[0-9]+([.][0-9]+)?$ ]] || die "--respawn-delay must be a number of seconds, got \`$RESPAWN_DELAY\`"
+if [ -n "$NAMESPACE" ]; then
+    [[ "$NAMESPACE" =~ ^(/[A-Za-z_][A-Za-z0-9_]*)+$ ]] \
+        || die "--namespace must be an absolute ROS 2 namespace (/name or /a/b; letters, digits, _), got \`$NAMESPACE\`"
+fi
 [ -f "$CONFIG" ] || die "formation file \`$CONFIG\` not found"
 [ -f "$GAINS" ] || die "gains file \`$GAINS\` not found"
 for b in plant_sim pilot_node agent_node; do
@@ -103,6 +117,9 @@ fi
 common=(--config "$CONFIG")
 mode=()
 [ "$REALTIME" = 1 ] && mode=(--realtime)
+# the ROS arguments come last: after the --*-args, which may open their own --ros-args
+ros=()
+[ -n "$NAMESPACE" ] && ros=(--ros-args -r "__ns:=$NAMESPACE")
 declare -A NAME=()
 declare -A CMD=()
 declare -A RESPAWNS=()
@@ -164,17 +181,18 @@ while [ $a -le "$N" ]; do
     b=$(( a + K - 1 )); [ $b -gt "$N" ] && b=$N
     if [ $a -eq $b ]; then sel=(--agent "$a"); name="agent_$a"; else sel=(--agents "$a..$b"); name="agents_$a-$b"; fi
     # shellcheck disable=SC2086
-    start "$name" "$BIN/agent_node" "${common[@]}" --gains "$GAINS" "${sel[@]}" "${mode[@]}" $AGENT_ARGS
+    start "$name" "$BIN/agent_node" "${common[@]}" --gains "$GAINS" "${sel[@]}" "${mode[@]}" $AGENT_ARGS "${ros[@]}"
     a=$(( b + 1 ))
 done
 # shellcheck disable=SC2086
-start pilot "$BIN/pilot_node" "${common[@]}" --scenario "$SCENARIO" "${mode[@]}" $PILOT_ARGS
+start pilot "$BIN/pilot_node" "${common[@]}" --scenario "$SCENARIO" "${mode[@]}" $PILOT_ARGS "${ros[@]}"
 plant_extra=(--out "$OUT")
 [ -n "$DURATION" ] && plant_extra+=(--duration "$DURATION")
+[ "$NO_CLOCK" = 1 ] && plant_extra+=(--publish-clock false)
 # shellcheck disable=SC2086
-start plant_sim "$BIN/plant_sim" "${common[@]}" --scenario "$SCENARIO" "${plant_extra[@]}" "${mode[@]}" $PLANT_ARGS
+start plant_sim "$BIN/plant_sim" "${common[@]}" --scenario "$SCENARIO" "${plant_extra[@]}" "${mode[@]}" $PLANT_ARGS "${ros[@]}"
 PLANT=$!
-echo "run_formation: scenario $SCENARIO, $N agents in $NPROC agent process(es), ${ROS_AUTOMATIC_DISCOVERY_RANGE:+discovery $ROS_AUTOMATIC_DISCOVERY_RANGE, }domain ${ROS_DOMAIN_ID:-0}, logs in $OUT/logs" >&2
+echo "run_formation: ${NAMESPACE:+namespace $NAMESPACE, }scenario $SCENARIO, $N agents in $NPROC agent process(es), ${ROS_AUTOMATIC_DISCOVERY_RANGE:+discovery $ROS_AUTOMATIC_DISCOVERY_RANGE, }domain ${ROS_DOMAIN_ID:-0}, logs in $OUT/logs" >&2
 
 status=0
 while :; do

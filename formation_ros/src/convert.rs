@@ -9,7 +9,8 @@ use formation_core::pilot::SteeringCommand as CoreSteering;
 use formation_core::vstruct::Quat;
 use formation_msgs::{
     Accel, AccelStamped, Header, Odometry, Point, Pose, PoseWithCovariance, Quaternion,
-    SteeringCommand, Time, Twist, TwistWithCovariance, Vector3, Vector3Stamped, WORLD_FRAME,
+    SteeringCommand, Time, Transform, TransformStamped, Twist, TwistWithCovariance, Vector3,
+    Vector3Stamped, WORLD_FRAME,
 };
 use nalgebra::Vector3 as V3;
 
@@ -199,6 +200,18 @@ pub fn odometry(stamp: Time, child: &str, p: &V3<f64>, v: &V3<f64>) -> Odometry 
         twist: TwistWithCovariance {
             twist: Twist::new(msg_vec(v), Vector3::ZERO),
             covariance: [0.0; 36],
+        },
+    }
+}
+
+/// The transform `world -> child` of a frame at `p` (m) with attitude `q`, stamped `stamp`.
+pub fn transform(stamp: Time, child: &str, p: &V3<f64>, q: &Quat) -> TransformStamped {
+    TransformStamped {
+        header: Header::world(stamp),
+        child_frame_id: child.to_string(),
+        transform: Transform {
+            translation: msg_vec(p),
+            rotation: Quaternion::new(q.x, q.y, q.z, q.w),
         },
     }
 }

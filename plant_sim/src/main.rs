@@ -33,11 +33,11 @@ use std::time::{Duration, Instant};
 use formation_core::config::{self, Scenario};
 use formation_core::plant::Plant;
 use formation_core::sim::{SimResult, SimSummary, StepRecord};
-use formation_core::vstruct::VirtualStructure;
+use formation_core::vstruct::{Quat, VirtualStructure};
 use formation_core::Formation;
 use formation_msgs::{
     AccelStamped, Clock, ColorRGBA, DiagnosticArray, Header, Marker, MarkerArray, Odometry, Point,
-    RosMessage, SteeringCommand, Time, Vector3, Vector3Stamped,
+    RosMessage, SteeringCommand, TFMessage, Time, Vector3, Vector3Stamped,
 };
 use formation_ros::bag::{Channel, Recorder};
 use formation_ros::context::{create_context, DdsEnv};
@@ -92,6 +92,10 @@ formation_ros::typed_settings! {
         odom_every: i64 = "1",
         /// publish /diagnostics once per second of wall time
         diagnostics: bool = "true",
+        /// publish /clock (only one plant_sim of a ROS domain may: false for the others)
+        publish_clock: bool = "true",
+        /// broadcast /tf (world -> <ns>/agent_<i>, world -> <ns>/formation) at this rate, Hz of simulated time (0: never)
+        tf_rate: f64 = "20",
         /// test: at this step publish a NaN measurement and steering point before the valid ones
         inject_nan_at: i64 = "-1",
         /// test (real time): the sensor `I,J` (agent I measures J) publishes nothing during --silence-for s from --silence-at s of simulated time
@@ -121,6 +125,7 @@ struct Channels {
     steering_point: Channel<Odometry>,
     odom: Vec<Channel<Odometry>>,
     markers: Channel<MarkerArray>,
+    tf: Channel<TFMessage>,
     cmd: Vec<Channel<AccelStamped>>,
     steering: Channel<SteeringCommand>,
 }
@@ -147,9 +152,19 @@ struct Io {
     steering_point: Publisher<Odometry>,
     odom: Vec<Publisher<Odometry>>,
     markers: Publisher<MarkerArray>,
-    clock_pub: Publisher<Clock>,
+    clock_pub: Option<Publisher<Clock>>,
+    tf_pub: Publisher<TFMessage>,
     odom_every: u64,
     markers_every: u64,
+    /// Broadcast /tf every this many steps (0: never).
+    tf_every: u64,
+    /// Frames in the node's namespace: agent i (`<ns>/agent_<i>`), the virtual structure
+    /// (`<ns>/formation`), the steering point's odometry (`<ns>/steering_point`); marker
+    /// namespaces carry the prefix too, so two formations show apart in one RViz.
+    agent_frames: Vec<String>,
+    formation_frame: String,
+    steering_frame: String,
+    marker_prefix: String,
     inject: Option<u64>,
     /// Test: this edge (index into `edges`) publishes nothing in these steps.
     silence: Option<(usize, std::ops::Range<u64>)>,
@@ -265,7 +280,12 @@ impl Io {
                     false,
                 );
             }
-            let bad = convert::odometry(stamp, "steering_point", &V3::new(f64::NAN, 0.0, 0.0), &vs);
+            let bad = convert::odometry(
+                stamp,
+                &self.steering_frame,
+                &V3::new(f64::NAN, 0.0, 0.0),
+                &vs,
+            );
             self.emit(
                 "a NaN steering point",
                 &self.steering_point,
@@ -289,7 +309,7 @@ impl Io {
                 &self.steering_point,
                 |ch| &ch.steering_point,
                 stamp,
-                convert::odometry(stamp, "steering_point", &ps, &vs),
+                convert::odometry(stamp, &self.steering_frame, &ps, &vs),
                 c,
                 queue,
                 false,
@@ -329,21 +349,23 @@ impl Io {
         if !self.steering_first {
             emit_steering_point(c, &mut queue);
         }
-        self.emit(
-            "/clock",
-            &self.clock_pub,
-            |ch| &ch.clock,
-            stamp,
-            Clock { clock: stamp },
-            c,
-            &mut queue,
-            true,
-        );
+        if let Some(clock_pub) = &self.clock_pub {
+            self.emit(
+                "/clock",
+                clock_pub,
+                |ch| &ch.clock,
+                stamp,
+                Clock { clock: stamp },
+                c,
+                &mut queue,
+                true,
+            );
+        }
         if self.odom_every > 0 && k.is_multiple_of(self.odom_every) {
             for (i, p) in self.odom.iter().enumerate() {
                 let o = convert::odometry(
                     stamp,
-                    &format!("agent_{}", i + 1),
+                    &self.agent_frames[i],
                     &plant.positions()[i],
                     &plant.velocities()[i],
                 );
@@ -378,7 +400,7 @@ impl Io {
             |ns: &str, id: i32, kind: i32, scale: f64, color: ColorRGBA, points: Vec<Point>| {
                 Marker {
                     header: header.clone(),
-                    ns: ns.to_string(),
+                    ns: format!("{}{ns}", self.marker_prefix),
                     id,
                     r#type: kind,
                     action: Marker::ADD,
@@ -454,6 +476,42 @@ impl Io {
     }
 }
 
+impl Io {
+    /// Broadcasts step k's transforms on `/tf` (every `tf_every` steps): `world ->
+    /// <ns>/agent_<i>` at p_i (identity rotation: the agents are points) and `world ->
+    /// <ns>/formation` at the steering point p^s with the virtual structure's attitude q^F.
+    fn publish_tf(&self, k: u64, rec: &StepRecord, c: &mut Counters) -> Result<()> {
+        if self.tf_every == 0 || !k.is_multiple_of(self.tf_every) {
+            return Ok(());
+        }
+        let stamp = self.clock.stamp(k);
+        let mut transforms: Vec<_> = rec
+            .p
+            .iter()
+            .zip(&self.agent_frames)
+            .map(|(p, frame)| convert::transform(stamp, frame, p, &Quat::IDENTITY))
+            .collect();
+        transforms.push(convert::transform(
+            stamp,
+            &self.formation_frame,
+            &rec.steering_point,
+            &rec.steering.q,
+        ));
+        let mut queue: Vec<Queued> = Vec::new();
+        self.emit(
+            "/tf",
+            &self.tf_pub,
+            |ch| &ch.tf,
+            stamp,
+            TFMessage { transforms },
+            c,
+            &mut queue,
+            true,
+        );
+        self.record_queued(queue)
+    }
+}
+
 fn write_summary(out: &Outputs, value: &RunSummary, log: &Logger) -> Result<()> {
     if let Some(dir) = &out.dir {
         let path = dir.join("summary.json");
@@ -497,6 +555,7 @@ struct PlantConfig {
     duration: f64,
     odom_every: u64,
     markers_every: u64,
+    tf_every: u64,
     rules: PlantRules,
     silence: Option<(usize, usize, f64, f64)>,
 }
@@ -563,8 +622,21 @@ fn validate(
             positive("silence_for", s.silence_for)?,
         ))
     };
+    let tf_every = match s.tf_rate {
+        0.0 => 0,
+        r if r.is_finite() && r > 0.0 && r <= 1.0 / dt + 1e-9 => {
+            ((1.0 / (r * dt)).round() as u64).max(1)
+        }
+        r => {
+            return Err(Error::config(format!(
+                "tf_rate must be 0 (no /tf) or in (0, {}] Hz (the sample rate), got {r}",
+                1.0 / dt
+            )))
+        }
+    };
     Ok(PlantConfig {
         steps,
+        tf_every,
         duration,
         odom_every: every("odom_every", s.odom_every)?,
         markers_every: every("markers_every", s.markers_every)?,
@@ -670,7 +742,12 @@ async fn run() -> Result<()> {
         odom.push(rn.publisher::<Odometry>(&topics::odom(i), qos::VIEWER)?);
     }
     let markers = rn.publisher::<MarkerArray>(topics::MARKERS, qos::VIEWER)?;
-    let clock_pub = rn.publisher::<Clock>(topics::CLOCK, qos::CLOCK)?;
+    let clock_pub = if s.publish_clock {
+        Some(rn.publisher::<Clock>(topics::CLOCK, qos::CLOCK)?)
+    } else {
+        None
+    };
+    let tf_pub = rn.publisher::<TFMessage>(topics::TF, qos::TF)?;
     let diagnostics_pub = if s.diagnostics {
         Some(rn.publisher::<DiagnosticArray>(topics::DIAGNOSTICS, qos::DIAGNOSTICS)?)
     } else {
@@ -680,24 +757,29 @@ async fn run() -> Result<()> {
         Some(mut rec) => {
             let sensor = qos::data(realtime, true);
             let command = qos::data(realtime, false);
+            // channels under the resolved names (what `ros2 bag` would record)
+            let r = |t: &str| rn.resolve(t);
             let mut ch = Channels {
-                clock: rec.channel(topics::CLOCK, &qos::CLOCK)?,
+                clock: rec.channel(&r(topics::CLOCK), &qos::CLOCK)?,
                 measurements: Vec::new(),
-                steering_point: rec.channel(topics::STEERING_POINT, &sensor)?,
+                steering_point: rec.channel(&r(topics::STEERING_POINT), &sensor)?,
                 odom: Vec::new(),
-                markers: rec.channel(topics::MARKERS, &qos::VIEWER)?,
+                markers: rec.channel(&r(topics::MARKERS), &qos::VIEWER)?,
+                tf: rec.channel(&r(topics::TF), &qos::TF)?,
                 cmd: Vec::new(),
-                steering: rec.channel(topics::STEERING, &command)?,
+                steering: rec.channel(&r(topics::STEERING), &command)?,
             };
             for &(i, j) in &edges {
                 ch.measurements
-                    .push(rec.channel(&topics::relative_position(i + 1, j + 1), &sensor)?);
+                    .push(rec.channel(&r(&topics::relative_position(i + 1, j + 1)), &sensor)?);
             }
             for i in 1..=n {
-                ch.odom.push(rec.channel(&topics::odom(i), &qos::VIEWER)?);
+                ch.odom
+                    .push(rec.channel(&r(&topics::odom(i)), &qos::VIEWER)?);
             }
             for i in 1..=n {
-                ch.cmd.push(rec.channel(&topics::cmd_accel(i), &command)?);
+                ch.cmd
+                    .push(rec.channel(&r(&topics::cmd_accel(i)), &command)?);
             }
             Some(Bag {
                 rec,
@@ -747,8 +829,19 @@ async fn run() -> Result<()> {
         odom,
         markers,
         clock_pub,
+        tf_pub,
         odom_every: cfg.odom_every,
         markers_every: cfg.markers_every,
+        tf_every: cfg.tf_every,
+        agent_frames: (1..=n)
+            .map(|i| rn.frame(&topics::agent_node_name(i)))
+            .collect(),
+        formation_frame: rn.frame("formation"),
+        steering_frame: rn.frame("steering_point"),
+        marker_prefix: match rn.namespace().trim_matches('/') {
+            "" => String::new(),
+            ns => format!("{ns}/"),
+        },
         inject: u64::try_from(s.inject_nan_at).ok(),
         silence,
         steering_first: !realtime,
@@ -809,6 +902,7 @@ async fn run() -> Result<()> {
                         };
                         csv_write(&mut out, &record::csv_rows(dof, dt, &rec, k == 0))?;
                         io.publish_markers(k, &formation, &rec, &mut io_counters)?;
+                        io.publish_tf(k, &rec, &mut io_counters)?;
                         peak = peak.max(record::max_error(&rec));
                         if out.dir.is_some() {
                             out.history.push(rec.clone());

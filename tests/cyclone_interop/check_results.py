@@ -126,6 +126,7 @@ def observed(d, config):
     for i in range(1, n + 1):
         expected_types[f"/agent_{i}/cmd_accel"] = "geometry_msgs::msg::dds_::AccelStamped_"
         expected_types[f"/agent_{i}/odom"] = "nav_msgs::msg::dds_::Odometry_"
+    expected_types["/tf"] = "tf2_msgs::msg::dds_::TFMessage_"
     for i, j in edges:
         expected_types[f"/agent_{i}/relative_position/agent_{j}"] = \
             "geometry_msgs::msg::dds_::Vector3Stamped_"
@@ -137,8 +138,8 @@ def observed(d, config):
     # stamps: on the grid, non-decreasing (the warm-up repeats step 0), world frame
     bad_stamp = bad_frame = non_finite = 0
     for t, ss in by_topic.items():
-        if t in ("/rosout", "/formation/markers"):
-            continue  # checked below: no header of their own / stamps every 10th step
+        if t in ("/rosout", "/formation/markers", "/tf"):
+            continue  # checked below: no header of their own / stamps every 10th or 5th step
         prev = -1
         for s in ss:
             if s["ns"] % DT_NS or s["ns"] < prev or (s["ns"] == prev and s["ns"] != 0):
@@ -199,6 +200,39 @@ def observed(d, config):
     v.check(odom_n > 0 and odom_bad == 0,
             f"odometry p, v equal trajectory.csv bit for bit ({odom_n} samples, "
             f"{odom_bad} differ)")
+
+    # /tf: world -> agent_<i> at p_i (identity rotation) and world -> formation at the
+    # steering point with a unit q^F, every 5th step (tf_rate 20 Hz of simulated time)
+    tfs = by_topic["/tf"]
+    want_children = [f"agent_{i}" for i in range(1, n + 1)] + ["formation"]
+    tf_shape_bad = tf_bad = tf_n = 0
+    tf_worst_point = 0.0
+    for s in tfs:
+        ts = s["transforms"]
+        if [t["child"] for t in ts] != want_children or any(t["parent"] != "world" for t in ts) \
+                or any(t["ns"] != s["ns"] for t in ts) or (s["ns"] // DT_NS) % 5 != 0:
+            tf_shape_bad += 1
+            continue
+        k = s["ns"] // DT_NS
+        if (k, 1) not in rows:
+            continue
+        tf_n += 1
+        for i in range(1, n + 1):
+            if ts[i - 1]["t"][:dof] != rows[(k, i)][0] or ts[i - 1]["q"] != [0, 0, 0, 1]:
+                tf_bad += 1
+        ps = [sum(g[i - 1] * rows[(k, i)][0][a] for i in range(1, n + 1)) for a in range(dof)]
+        tf_worst_point = max(tf_worst_point,
+                             max(abs(a - b) for a, b in zip(ts[-1]["t"][:dof], ps)))
+        if abs(math.sqrt(sum(x * x for x in ts[-1]["q"])) - 1) > 1e-9:
+            tf_bad += 1
+    v.figure("tf_messages", len(tfs))
+    v.check(len(tfs) >= 0.5 * steps / 5 and tf_shape_bad == 0,
+            f"/tf ({len(tfs)} messages): world -> agent_1..agent_{n}, formation, one stamp, "
+            f"every 5th step ({tf_shape_bad} malformed)")
+    v.check(tf_n > 0 and tf_bad == 0 and tf_worst_point <= 1e-9,
+            f"/tf agent transforms equal trajectory.csv bit for bit, formation at "
+            f"sum gamma_i p_i (max deviation {tf_worst_point:.1e} m) with a unit q^F "
+            f"({tf_n} messages compared, {tf_bad} differ)")
 
     # sensors and steering point: functions of the recorded positions
     worst = 0.0

@@ -7,7 +7,7 @@ fields in the .msg order, plain CDR = XCDR1), on the ROS topic names with the `r
 the QoS that formation_ros/src/qos.rs gives each topic in real-time mode.
 
   observe  subscribe to /clock, /formation/steering, /formation/steering_point, every
-           /agent_<i>/cmd_accel, /agent_<i>/odom and /agent_<i>/relative_position/agent_<j>,
+           /agent_<i>/cmd_accel, /agent_<i>/odom, /agent_<i>/relative_position/agent_<j>, /tf,
            /formation/markers and /rosout until the run ends; write every decoded sample (JSON lines) and a summary
   steer    be the pilot: answer each /formation/steering_point (p^s, v^s) stamped t_k with a
            SteeringCommand stamped t_k whose f^F = -kp (p^s - target) - kd v^s moves the
@@ -124,6 +124,24 @@ class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
 
 
 @dataclass
+class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
+    translation: Vector3
+    rotation: Quaternion
+
+
+@dataclass
+class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
+    header: Header
+    child_frame_id: str
+    transform: Transform
+
+
+@dataclass
+class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
+    transforms: sequence[TransformStamped]
+
+
+@dataclass
 class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
     clock: Time
 
@@ -229,6 +247,7 @@ def qos(reliable, transient_local, depth):
 REALTIME_SENSOR = qos(False, False, 5)  # relative_position, steering_point
 REALTIME_COMMAND = qos(True, False, 5)  # cmd_accel, steering
 VIEWER = qos(True, False, 10)  # odom
+TF = qos(True, False, 100)  # /tf: rclcpp's DynamicBroadcasterQoS, what tf2_ros listens with
 CLOCK = qos(False, False, 1)  # /clock
 ROSOUT = qos(True, False, 100)  # /rosout: a volatile reliable reader matches rcl's profile
 LOCKSTEP = qos(True, True, 16)  # every data topic without --realtime
@@ -281,6 +300,14 @@ def record(topic, sample):
     if isinstance(sample, Log):
         return {"topic": topic, "ns": stamp_ns(sample.stamp), "name": sample.name,
                 "level": int(sample.level), "msg": sample.msg[:200]}
+    if isinstance(sample, TFMessage):
+        ts = sample.transforms
+        return {"topic": topic, "ns": stamp_ns(ts[0].header.stamp) if ts else -1,
+                "transforms": [{"ns": stamp_ns(t.header.stamp), "parent": t.header.frame_id,
+                                "child": t.child_frame_id, "t": vec(t.transform.translation),
+                                "q": [t.transform.rotation.x, t.transform.rotation.y,
+                                      t.transform.rotation.z, t.transform.rotation.w]}
+                               for t in ts]}
     if isinstance(sample, MarkerArray):
         ms = sample.markers
         return {"topic": topic, "ns": stamp_ns(ms[0].header.stamp) if ms else -1,
@@ -379,6 +406,7 @@ def observe(args, dp):
         specs.append((f"/agent_{i}/relative_position/agent_{j}", Vector3Stamped,
                       REALTIME_SENSOR))
     specs.append(("/formation/markers", MarkerArray, VIEWER))
+    specs.append(("/tf", TFMessage, TF))
     specs.append(("/rosout", Log, ROSOUT))
     readers = Readers(dp, specs)
     ready(args)

@@ -5,7 +5,7 @@
 # of formation_ros/src/qos.rs (cyclone_check.py), and
 #   check 1  decodes every topic of a real-time run of plant_sim + pilot_node + 4 agents
 #            (/clock, /formation/steering, /formation/steering_point, /agent_<i>/cmd_accel,
-#            /agent_<i>/odom, /agent_<i>/relative_position/agent_<j>) and finds the values the
+#            /agent_<i>/odom, /agent_<i>/relative_position/agent_<j>, /tf) and finds the values the
 #            nodes computed (trajectory.csv), bit for bit where they are recorded;
 #   check 2  replaces pilot_node: it answers /formation/steering_point with SteeringCommand
 #            (f^F of a PD law towards p^F = (3, -2), identity attitude, zero angular terms),

@@ -100,22 +100,27 @@ fn check_recording(run: &formation_e2e::Run, csv: &str, steps: u64) {
     for (topic, c) in &counts {
         let want = if *topic == "/formation/markers" {
             steps / 10 + 1
+        } else if *topic == "/tf" {
+            // tf_rate 20 Hz of simulated time: every 5th step
+            steps / 5 + 1
         } else {
             steps + 1
         };
         assert_eq!(*c, want, "{topic}");
     }
-    assert_eq!(counts.len(), per_step + 1, "{counts:?}");
+    // the per-step topics, the markers and /tf
+    assert_eq!(counts.len(), per_step + 2, "{counts:?}");
     let traj = run.svg("trajectories.svg");
     assert_eq!(traj.matches(r#"<path class="agent""#).count(), n);
     let errs = run.svg("formation_errors.svg");
     assert_eq!(errs.matches(r#"<path class="edge""#).count(), edges);
     let s = run.summary();
     // nobody subscribed to the viewer topics in this run: plant_sim recorded every odometry,
-    // /clock and marker message above but wrote none of them to DDS (formation_ros::matched)
+    // /clock, marker and /tf message above but wrote none of them to DDS
+    // (formation_ros::matched)
     assert_eq!(
         s["counters"]["viewer_writes_without_subscriber"],
-        (steps + 1) * (n as u64 + 1) + steps / 10 + 1,
+        (steps + 1) * (n as u64 + 1) + steps / 10 + 1 + steps / 5 + 1,
         "{s}"
     );
     eprintln!(
