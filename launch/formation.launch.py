@@ -22,8 +22,10 @@
 # `sensing` and `output` are passed to agent_node only when set (non-empty): the agent_node
 # of today has neither option and then refuses to start (`unknown option`), which stops the
 # launch (below) with that message instead of running something other than what was asked.
-# Topics are absolute in today's nodes (/formation/..., /agent_<i>/...), so `namespace`
-# renames the nodes (/NS/agent_1, ...) but not the topics yet.
+# Topics are relative names resolved in the node's namespace, so `namespace` moves the whole
+# formation: nodes /NS/agent_<i>, topics /NS/agent_<i>/..., /NS/formation/..., frames
+# NS/agent_<i>; /clock, /tf, /rosout and /diagnostics stay global. With two formations on one
+# domain, give plant_sim `--publish-clock false` in all but one (plant_sim_args).
 # DDS settings come from the environment as for any ros2 launch (ROS_DOMAIN_ID,
 # ROS_AUTOMATIC_DISCOVERY_RANGE): unlike run_formation.sh, nothing here restricts discovery to
 # loopback (with LOCALHOST and no multicast on lo, use agents_per_process so that the agent

@@ -8,7 +8,7 @@ file), then checks against <dir>/trajectory.csv and <dir>/summary.json:
 * header profile `ros2`; every schema `ros2msg` named pkg/msg/Name, every channel `cdr` with
   `offered_qos_profiles`; a summary section with statistics and chunk indexes;
 * message counts per topic: steps + 1 for /clock, every relative_position, the steering point,
-  every odom, every cmd_accel and /formation/steering; markers every `--markers-every` steps;
+  every odom, every cmd_accel and /formation/steering; markers every `--markers-every` steps; /tf every `--tf-every`;
   the statistics' count equals the messages read;
 * log times non-decreasing in file order and on the k*dt grid; published messages' header
   stamps equal their log time;
@@ -48,6 +48,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dir", required=True)
     ap.add_argument("--markers-every", type=int, default=10)
+    ap.add_argument("--tf-every", type=int, default=5,
+                    help="steps between /tf messages (plant_sim's tf_rate 20 Hz at dt 0.01 s)")
     a = ap.parse_args()
     d = Path(a.dir)
     summary = json.loads((d / "summary.json").read_text())
@@ -78,7 +80,7 @@ def main():
               summ is not None and summ.statistics is not None and len(summ.chunk_indexes) > 0)
         for s in summ.schemas.values():
             check(f"schema {s.name}", s.encoding == "ros2msg"
-                  and re.fullmatch(r"[a-z_]+/msg/[A-Za-z0-9]+", s.name) is not None
+                  and re.fullmatch(r"[a-z][a-z0-9_]*/msg/[A-Za-z0-9]+", s.name) is not None
                   and len(s.data) > 0, f"{s.name} {s.encoding}")
         bad = [c.topic for c in summ.channels.values()
                if c.message_encoding != "cdr" or "offered_qos_profiles" not in c.metadata]
@@ -104,7 +106,8 @@ def main():
             published = not t.endswith("/cmd_accel") and t != "/formation/steering"
             if published:
                 st = msg.clock if t == "/clock" else (
-                    msg.markers[0].header if t == "/formation/markers" else msg.header)
+                    msg.markers[0].header if t == "/formation/markers" else
+                    msg.transforms[0].header if t == "/tf" else msg.header)
                 ns = st.sec * 1_000_000_000 + st.nanosec if t == "/clock" else stamp_ns(st)
                 if ns != message.log_time or message.publish_time != message.log_time:
                     stamp_ok = False
@@ -142,7 +145,8 @@ def main():
     rel = sorted(t for t in types if "/relative_position/" in t)
     expected = {"/clock": steps + 1, "/formation/steering_point": steps + 1,
                 "/formation/steering": steps + 1,
-                "/formation/markers": len(range(0, steps + 1, a.markers_every))}
+                "/formation/markers": len(range(0, steps + 1, a.markers_every)),
+                "/tf": len(range(0, steps + 1, a.tf_every))}
     for i in range(1, n + 1):
         expected[f"/agent_{i}/odom"] = steps + 1
         expected[f"/agent_{i}/cmd_accel"] = steps + 1
@@ -155,7 +159,8 @@ def main():
           f"(got, want): {wrong}, unexpected {extra}")
     want_types = {"/clock": "rosgraph_msgs/msg/Clock", "/formation/steering_point": "nav_msgs/msg/Odometry",
                   "/formation/steering": "formation_msgs/msg/SteeringCommand",
-                  "/formation/markers": "visualization_msgs/msg/MarkerArray"}
+                  "/formation/markers": "visualization_msgs/msg/MarkerArray",
+                  "/tf": "tf2_msgs/msg/TFMessage"}
     for i in range(1, n + 1):
         want_types[f"/agent_{i}/odom"] = "nav_msgs/msg/Odometry"
         want_types[f"/agent_{i}/cmd_accel"] = "geometry_msgs/msg/AccelStamped"

@@ -418,6 +418,8 @@ fn launch_script_names_a_crashed_node() {
 
 /// ROS 2 conventions on the real binaries: `-r __node:=`, `-r __ns:=`, `--params-file` in the
 /// `node: ros__parameters:` format (selected by the remapped node name), `-p`, `--log-level`.
+/// Every node is moved to `/fleet` by its own `-r __ns:=` (topics are relative names, so a
+/// node moved alone would no longer meet the others).
 #[test]
 fn ros_args_rename_nodes_and_params_files_set_parameters() {
     let t = Instant::now();
@@ -425,10 +427,13 @@ fn ros_args_rename_nodes_and_params_files_set_parameters() {
     let p = dir.join("params.yaml");
     std::fs::write(
         &p,
-        "/**:\n  ros__parameters:\n    use_sim_time: true\n/sim:\n  ros__parameters:\n    duration: 2.0\n    markers_every: 0\n",
+        "/**:\n  ros__parameters:\n    use_sim_time: true\n/fleet/sim:\n  ros__parameters:\n    duration: 2.0\n    markers_every: 0\n",
     )
     .unwrap();
-    let plant_args = format!("--ros-args -r __node:=sim --params-file {}", p.display());
+    let plant_args = format!(
+        "--ros-args -r __node:=sim -r __ns:=/fleet --params-file {}",
+        p.display()
+    );
     let r = launch(
         "ros_args",
         &[
@@ -441,13 +446,21 @@ fn ros_args_rename_nodes_and_params_files_set_parameters() {
             "--pilot-args",
             "--ros-args -r __ns:=/fleet -p source:=scenario",
             "--agent-args",
-            "--ros-args --log-level warn",
+            "--ros-args --log-level warn -r __ns:=/fleet",
         ],
     );
     r.assert_ok();
     assert_eq!(r.summary()["steps"], 200, "duration from the params file");
     let plant = r.log("plant_sim");
-    assert!(plant.contains("] [sim]: "), "{plant}");
+    assert!(plant.contains("] [fleet.sim]: "), "{plant}");
+    let recorded: std::collections::BTreeSet<String> =
+        r.mcap_messages().into_iter().map(|(t, _, _)| t).collect();
+    assert!(
+        recorded.contains("/fleet/agent_1/cmd_accel")
+            && recorded.contains("/fleet/formation/steering")
+            && recorded.contains("/clock"),
+        "{recorded:?}"
+    );
     assert!(plant.contains("markers_every=0"), "{plant}");
     assert!(r.log("pilot").contains("] [fleet.pilot]: "));
     assert!(!r.log("agents_1-4").contains("[INFO]"), "--log-level warn");
