@@ -13,14 +13,15 @@
 #
 #   launch_scripts/run_formation.sh [--config C] [--gains G] [--scenario S] [--duration T]
 #       [--agents-per-process K] [--out DIR] [--realtime] [--network] [--bin-dir DIR]
-#       [--respawn [--respawn-delay S]] [--namespace /NS] [--no-clock]
+#       [--respawn [--respawn-delay S]] [--namespace /NS] [--no-clock] [--wrap CMD]
 #       [--plant-args "..."] [--pilot-args "..."] [--agent-args "..."]
 #
 # --namespace /NS puts every node of the formation in the namespace /NS (`--ros-args -r
 # __ns:=/NS` on each): its topics become /NS/agent_<i>/..., /NS/formation/..., its frames
 # NS/agent_<i>, NS/formation, so several formations share one ROS domain; /clock, /tf,
 # /rosout and /diagnostics stay global. --no-clock: plant_sim does not publish /clock (only
-# one plant_sim of a domain may).
+# one plant_sim of a domain may). --wrap CMD starts every node as `CMD <name> <command...>`
+# (launch_scripts/run_multihost.sh puts each node in its host's network namespace this way).
 #
 # --respawn (ROS 2 launch's `respawn`): an agent process or the pilot that dies is started
 # again after --respawn-delay seconds (default 1), with the same arguments, its log appended,
@@ -54,8 +55,9 @@ RESPAWN_DELAY=1
 MAX_RESPAWNS=20
 NAMESPACE=""
 NO_CLOCK=0
+WRAP=""
 
-usage() { sed -n '2,37p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,39p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_formation: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -72,6 +74,7 @@ while [ $# -gt 0 ]; do
         --respawn-delay) RESPAWN_DELAY="${2:?--respawn-delay needs seconds}"; shift 2 ;;
         --namespace) NAMESPACE="${2:?--namespace needs a namespace (/name)}"; shift 2 ;;
         --no-clock) NO_CLOCK=1; shift ;;
+        --wrap) WRAP="${2:?--wrap needs a command}"; shift 2 ;;
         --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
         --pilot-args) PILOT_ARGS="${2?}"; shift 2 ;;
         --agent-args) AGENT_ARGS="${2?}"; shift 2 ;;
@@ -134,6 +137,7 @@ write_pids() {
 
 start() { # name, command...
     local name="$1"; shift
+    [ -n "$WRAP" ] && set -- "$WRAP" "$name" "$@"
     CMD[$name]="$(printf '%q ' "$@")"
     "$@" >>"$OUT/logs/$name.log" 2>&1 &
     local pid=$!

@@ -5,12 +5,11 @@
 //! `formation_ros::machine` with a simulated clock; these runs show them end to end. Measured
 //! figures (recovery times, drifts) are printed (`--nocapture`).
 
-use std::path::Path;
 use std::time::Instant;
 
 use formation_core::sim::{simulate_with, trajectory_csv, SimOptions};
-use formation_e2e::{launch, max_difference, paper, parse_csv, root};
-use formation_ros::summary::RunSummary;
+use formation_e2e::runlog::{errors, line_from, line_with, log, number_after, summary};
+use formation_e2e::{launch, max_difference, paper, root};
 
 /// Runs `body` (bash) in a private network namespace with `$BIN` (the node binaries),
 /// `$SCRIPT` (run_formation.sh), `$OUT` (a fresh output directory) and `$PROBE` (diag_probe).
@@ -29,66 +28,6 @@ fn script(name: &str, body: &str) -> (std::process::Output, std::path::PathBuf) 
     let o = formation_e2e::in_netns(&["bash", "-c", &cmd]);
     eprintln!("e2e {name}: {:.1} s", t.elapsed().as_secs_f64());
     (o, dir)
-}
-
-fn log(dir: &Path, name: &str) -> String {
-    std::fs::read_to_string(dir.join("logs").join(format!("{name}.log"))).unwrap_or_default()
-}
-
-fn summary(dir: &Path) -> RunSummary {
-    RunSummary::read(&dir.join("summary.json")).unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// Per step of a trajectory CSV of the paper's case (dof 2, attitude fixed): t, the largest
-/// formation error over the sensing edges (m), and the steering point (m).
-fn errors(csv: &str) -> Vec<(f64, f64, [f64; 2])> {
-    let (f, _) = paper();
-    let n = f.agents();
-    let gamma = f.graph.gamma().expect("gamma");
-    let (_, rows) = parse_csv(csv);
-    rows.chunks(n)
-        .map(|step| {
-            let p = |i: usize| [step[i][2], step[i][3]];
-            let mut worst = 0.0f64;
-            for (i, j) in f.graph.edges() {
-                let e = [
-                    p(i)[0] - p(j)[0] - (f.shape[i].x - f.shape[j].x),
-                    p(i)[1] - p(j)[1] - (f.shape[i].y - f.shape[j].y),
-                ];
-                worst = worst.max(e[0].hypot(e[1]));
-            }
-            let mut ps = [0.0; 2];
-            for (i, g) in gamma.iter().enumerate() {
-                ps[0] += g * p(i)[0];
-                ps[1] += g * p(i)[1];
-            }
-            (step[0][0], worst, ps)
-        })
-        .collect()
-}
-
-/// The first number after `key` in `text` (e.g. `"(step "` -> the step).
-fn number_after(text: &str, key: &str) -> Option<u64> {
-    let at = text.find(key)? + key.len();
-    let digits: String = text[at..]
-        .chars()
-        .take_while(|c| c.is_ascii_digit())
-        .collect();
-    digits.parse().ok()
-}
-
-/// The line of `text` containing `needle`.
-fn line_with<'a>(text: &'a str, needle: &str) -> Option<&'a str> {
-    text.lines().find(|l| l.contains(needle))
-}
-
-/// The first line of `text` containing `needle` whose number after `key` is at least `from`
-/// (the fault injected, not a scheduling hiccup of the shared machine at start-up).
-fn line_from<'a>(text: &'a str, needle: &str, key: &str, from: u64) -> Option<(&'a str, u64)> {
-    text.lines()
-        .filter(|l| l.contains(needle))
-        .filter_map(|l| number_after(l, key).map(|k| (l, k)))
-        .find(|(_, k)| *k >= from)
 }
 
 /// Lockstep: agent 3's process exits at step 500 before publishing it; `--respawn` starts it

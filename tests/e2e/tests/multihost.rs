@@ -1,0 +1,196 @@
+//! Many hosts (issue 9, part 1): one formation over three hosts, network namespaces joined by
+//! veth pairs and a bridge inside one outer private namespace (`launch_scripts/run_multihost.sh`:
+//! host A plant_sim + pilot, B agents 1-2, C agents 3-4, discovery by multicast over the
+//! bridge; no route out of the outer namespace). Measured figures are printed (`--nocapture`).
+
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::Instant;
+
+use formation_e2e::runlog::{errors, line_from, log, number_after, summary};
+use formation_e2e::{bins, launch, out_dir, reference_csv, root};
+
+fn multihost(name: &str, args: &[&str]) -> (Output, std::path::PathBuf) {
+    let dir = out_dir(name);
+    let t = Instant::now();
+    let o = Command::new(root().join("launch_scripts/run_multihost.sh"))
+        .current_dir(root())
+        .env("FORMATION_BIN_DIR", bins())
+        .env_remove("ROS_DOMAIN_ID")
+        .args(args)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .expect("run launch_scripts/run_multihost.sh");
+    eprintln!("e2e {name}: {:.1} s", t.elapsed().as_secs_f64());
+    assert!(
+        o.status.success(),
+        "run_multihost.sh failed ({}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr),
+        log(&dir, "plant_sim")
+    );
+    (o, dir)
+}
+
+/// Each node's log says which host (network namespace) it was started on.
+fn assert_hosts(dir: &Path) {
+    for (node, host) in [
+        ("plant_sim", "A"),
+        ("pilot", "A"),
+        ("agent_1", "B"),
+        ("agent_2", "B"),
+        ("agent_3", "C"),
+        ("agent_4", "C"),
+    ] {
+        let text = log(dir, node);
+        assert!(
+            text.contains(&format!("run_multihost: node {node} on host {host}")),
+            "{node} not on host {host}:\n{text}"
+        );
+        assert!(
+            text.contains("discovery all interfaces"),
+            "{node} must not be restricted to loopback"
+        );
+    }
+}
+
+#[test]
+fn three_hosts_lockstep_sim1_is_byte_identical_to_one_host() {
+    let (_, dir) = multihost("multihost_sim1", &["--scenario", "sim1"]);
+    assert_hosts(&dir);
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv");
+    let one = launch("multihost_sim1_one_host", &["--scenario", "sim1"]);
+    one.assert_ok();
+    let s = summary(&dir);
+    eprintln!(
+        "e2e multihost sim1: {} steps at {:.0} steps/s over three hosts, {} on one host",
+        s.steps,
+        s.steps_per_second,
+        one.summary()["steps_per_second"]
+    );
+    assert_eq!(s.steps, 2000);
+    assert!(
+        csv.as_bytes() == one.csv().as_bytes(),
+        "three hosts and one host differ"
+    );
+    assert!(
+        csv == reference_csv("sim1"),
+        "and both equal the simulation"
+    );
+}
+
+/// Real time, sim2: host C's link is down for 2 s, 15 s into the run. Agents 3 and 4 (on C)
+/// detect the stale sensors and steering command, the plant brakes them, agents 1 and 2 keep
+/// computing every step, and after the link returns the formation recovers below 1 cm.
+#[test]
+fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
+    let (_, dir) = multihost(
+        "multihost_cut",
+        &[
+            "--scenario",
+            "sim2",
+            "--duration",
+            "35",
+            "--realtime",
+            "--cut",
+            "C:15:2",
+        ],
+    );
+    assert_hosts(&dir);
+    let events = std::fs::read_to_string(dir.join("logs/link_events")).unwrap_or_default();
+    assert!(
+        events.contains("down C") && events.contains("up C"),
+        "{events}"
+    );
+    let s = summary(&dir);
+    assert!(s.completed, "{s:?}");
+    let plant = log(&dir, "plant_sim");
+    let dt = s.dt;
+    // the cut is 15 s in: braking said for agents 3 and 4 after step 1000, never for 1 and 2
+    let mut returned = 0;
+    let mut braked_at = u64::MAX;
+    for i in [3, 4] {
+        let (_, at) = line_from(
+            &plant,
+            &format!("the command of agent {i}"),
+            "old at step ",
+            1000,
+        )
+        .unwrap_or_else(|| panic!("agent {i} braked:\n{plant}"));
+        let (_, back) = line_from(&plant, &format!("agent {i} commands again"), "at step ", at)
+            .unwrap_or_else(|| panic!("agent {i} returned:\n{plant}"));
+        braked_at = braked_at.min(at);
+        returned = returned.max(back);
+    }
+    for i in [1, 2] {
+        assert!(
+            line_from(
+                &plant,
+                &format!("the command of agent {i}"),
+                "old at step ",
+                1000
+            )
+            .is_none(),
+            "agent {i} (host B) braked:\n{plant}"
+        );
+    }
+    for i in [3, 4] {
+        let a = log(&dir, &format!("agent_{i}"));
+        assert!(
+            line_from(&a, "silent for", "after step ", 1000).is_some(),
+            "agent {i} detected its silent sensors:\n{a}"
+        );
+        assert!(
+            line_from(&a, "steering command (step", "(step ", 1000).is_some(),
+            "agent {i} detected the stale steering command:\n{a}"
+        );
+    }
+    // agents 1 and 2 (host B) keep computing through the cut: no stale input during it (a
+    // scheduling hiccup of the shared machine elsewhere in the run is not the cut), and
+    // every step computed
+    let window = braked_at.saturating_sub(20)..returned + 20;
+    for i in [1, 2] {
+        let a = log(&dir, &format!("agent_{i}"));
+        for (needle, key) in [
+            ("silent for", "after step "),
+            ("steering command (step", "(step "),
+        ] {
+            for line in a.lines().filter(|l| l.contains(needle)) {
+                let k = number_after(line, key).unwrap_or(0);
+                assert!(
+                    !window.contains(&k),
+                    "agent {i} (host B) saw a stale input during the cut: {line}"
+                );
+            }
+        }
+        let steps = line_from(&a, "stopping; stats", "\"steps\":", 0)
+            .map(|(_, k)| k)
+            .unwrap_or(0);
+        assert!(
+            steps + 5 >= s.steps as u64,
+            "agent {i} computed {steps} steps"
+        );
+    }
+    let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
+    let before = e[braked_at as usize - 10].1;
+    let peak = e[braked_at as usize..]
+        .iter()
+        .map(|x| x.1)
+        .fold(0.0, f64::max);
+    let settled = e.iter().rposition(|x| x.1 >= 0.01).map_or(0, |i| i + 1);
+    let recovery = (settled as f64 - returned as f64) * dt;
+    eprintln!(
+        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m before, peak {peak:.3} m; below 1 cm again {recovery:.2} s after the return; final {:.2e} m",
+        braked_at as f64 * dt,
+        returned as f64 * dt,
+        s.count("command_timeout"),
+        s.final_formation_error
+    );
+    assert!(before < 0.01, "converged before the cut: {before}");
+    assert!(peak > 0.01, "the cut must disturb the formation: {peak}");
+    assert!(
+        settled < e.len() && s.final_formation_error < 0.01,
+        "recovered: {s:?}"
+    );
+}
