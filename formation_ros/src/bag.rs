@@ -8,8 +8,12 @@
 //! * every message is the serialized payload RustDDS puts on the wire for it ([`cdr_bytes`]:
 //!   4-byte encapsulation header `00 01 00 00` + little-endian CDR body), the bytes rosbag2
 //!   stores; log and publish times are given by the caller (the plant uses simulated time);
-//! * chunked (1 MiB chunks, uncompressed: no C compression library in the build) with message
-//!   indexes, chunk indexes, statistics and summary offsets, so readers can seek.
+//! * chunked (1 MiB chunks, zstd-compressed: the `mcap` crate's `zstd` feature builds the zstd
+//!   C sources with `cc`, no system library) with message indexes, chunk indexes, statistics
+//!   and summary offsets, so readers can seek;
+//! * written on its own thread ([`Recorder::spawn`] -> [`RecorderThread`]): the caller only
+//!   serializes (as the publisher does anyway) and queues the bytes, so compression and file
+//!   I/O are off the step's critical path. The queue is unbounded: no message is dropped.
 //!
 //! Errors name the file. [`Recorder::finish`] writes the summary section and the footer and
 //! flushes the file; a recorder dropped without it leaves a file without summary (readable by
@@ -130,7 +134,7 @@ impl Recorder {
                 env!("CARGO_PKG_VERSION"),
                 " (mcap-rs)"
             ))
-            .compression(None)
+            .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(1 << 20))
             .create(BufWriter::with_capacity(1 << 16, file))
             .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))?;
@@ -260,6 +264,199 @@ impl Recorder {
     }
 }
 
+/// One message for the writer thread.
+struct Queued {
+    channel: u16,
+    topic: std::sync::Arc<str>,
+    log_time_ns: u64,
+    publish_time_ns: u64,
+    data: Vec<u8>,
+}
+
+/// A [`Recorder`] writing on its own thread (module documentation): [`RecorderThread::write`]
+/// serializes on the caller's thread and queues; the thread compresses and writes; the first
+/// write error stops the thread and is returned by every later write and by
+/// [`RecorderThread::finish`].
+pub struct RecorderThread {
+    path: PathBuf,
+    tx: Option<std::sync::mpsc::Sender<Queued>>,
+    handle: Option<std::thread::JoinHandle<(Recorder, Result<()>)>>,
+    topics: BTreeMap<u16, std::sync::Arc<str>>,
+    messages: u64,
+    bytes: u64,
+}
+
+impl std::fmt::Debug for RecorderThread {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecorderThread")
+            .field("path", &self.path)
+            .field("messages", &self.messages)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Recorder {
+    /// Moves the recorder onto its own thread, once every channel is added (channels are not
+    /// added from the thread).
+    pub fn spawn(self) -> Result<RecorderThread> {
+        let path = self.path.clone();
+        let (tx, rx) = std::sync::mpsc::channel::<Queued>();
+        let mut rec = self;
+        let handle = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || {
+                for q in rx {
+                    let header = mcap::records::MessageHeader {
+                        channel_id: q.channel,
+                        sequence: rec.sequence,
+                        log_time: q.log_time_ns,
+                        publish_time: q.publish_time_ns,
+                    };
+                    let r = match rec.writer() {
+                        Ok(w) => w.write_to_known_channel(&header, &q.data).map_err(|e| {
+                            Error::runtime(format!(
+                                "{}: cannot write a {} message: {e}",
+                                rec.path.display(),
+                                q.topic
+                            ))
+                        }),
+                        Err(e) => Err(e),
+                    };
+                    if let Err(e) = r {
+                        return (rec, Err(e));
+                    }
+                    rec.sequence = rec.sequence.wrapping_add(1);
+                    rec.messages += 1;
+                    rec.bytes += q.data.len() as u64;
+                }
+                (rec, Ok(()))
+            })
+            .map_err(|e| {
+                Error::runtime(format!(
+                    "{}: cannot start the writer thread: {e}",
+                    path.display()
+                ))
+            })?;
+        Ok(RecorderThread {
+            path,
+            tx: Some(tx),
+            handle: Some(handle),
+            topics: BTreeMap::new(),
+            messages: 0,
+            bytes: 0,
+        })
+    }
+}
+
+impl RecorderThread {
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages queued so far.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// Message bytes (CDR payloads) queued so far.
+    pub fn payload_bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// Serializes `msg` as a publisher would and queues it for `channel`.
+    pub fn write<T: RosMessage>(
+        &mut self,
+        channel: &Channel<T>,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        msg: &T,
+    ) -> Result<()> {
+        let data = cdr_bytes(msg).map_err(|e| {
+            Error::runtime(format!("{}: {}: {e}", self.path.display(), channel.topic))
+        })?;
+        let topic = self
+            .topics
+            .entry(channel.id)
+            .or_insert_with(|| channel.topic.as_str().into())
+            .clone();
+        let len = data.len() as u64;
+        let sent = self.tx.as_ref().is_some_and(|tx| {
+            tx.send(Queued {
+                channel: channel.id,
+                topic,
+                log_time_ns,
+                publish_time_ns,
+                data,
+            })
+            .is_ok()
+        });
+        if !sent {
+            // the thread stopped on an error: finish() returns it
+            return Err(self.stop_error());
+        }
+        self.messages += 1;
+        self.bytes += len;
+        Ok(())
+    }
+
+    fn stop_error(&mut self) -> Error {
+        self.tx = None;
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok((mut rec, Err(e)))) => {
+                // keep what was written readable by streaming readers
+                let _ = rec.finish();
+                e
+            }
+            Some(Ok((mut rec, Ok(())))) => {
+                let _ = rec.finish();
+                Error::runtime(format!(
+                    "{}: the writer thread stopped",
+                    self.path.display()
+                ))
+            }
+            Some(Err(_)) => Error::runtime(format!(
+                "{}: the writer thread panicked",
+                self.path.display()
+            )),
+            None => Error::runtime(format!(
+                "{}: the recording is already finished",
+                self.path.display()
+            )),
+        }
+    }
+
+    /// Waits until every queued message is written, then writes the summary section and the
+    /// footer, flushes and syncs the file ([`Recorder::finish`]). Returns the file size.
+    pub fn finish(&mut self) -> Result<u64> {
+        self.tx = None;
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok((mut rec, Ok(())))) => rec.finish(),
+            Some(Ok((mut rec, Err(e)))) => {
+                let _ = rec.finish();
+                Err(e)
+            }
+            Some(Err(_)) => Err(Error::runtime(format!(
+                "{}: the writer thread panicked",
+                self.path.display()
+            ))),
+            None => Err(Error::runtime(format!(
+                "{}: the recording is already finished",
+                self.path.display()
+            ))),
+        }
+    }
+}
+
+impl Drop for RecorderThread {
+    fn drop(&mut self) {
+        // a recording dropped without finish() still gets its summary written
+        if self.handle.is_some() {
+            let _ = self.finish();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -284,6 +481,47 @@ mod tests {
         assert!(y.contains("history: 1\n  depth: 16\n  reliability: 1\n  durability: 1\n"));
         let y = offered_qos_yaml(&crate::qos::CLOCK);
         assert!(y.contains("depth: 1\n  reliability: 2\n  durability: 2\n"));
+    }
+
+    #[test]
+    fn the_writer_thread_writes_every_queued_message_in_order() {
+        let dir = std::env::temp_dir().join(format!("bag-thread-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.mcap");
+        let mut rec = Recorder::create(&path).unwrap();
+        let ch = rec
+            .channel::<Vector3Stamped>("/v", &crate::qos::LOCKSTEP)
+            .unwrap();
+        let mut t = rec.spawn().unwrap();
+        for k in 0..5000u64 {
+            let m = Vector3Stamped {
+                header: formation_msgs::Header::world(Time::new(0, k as u32)),
+                vector: Vector3::new(k as f64, 0.0, 0.0),
+            };
+            t.write(&ch, k, k, &m).unwrap();
+        }
+        assert_eq!(t.messages(), 5000);
+        let size = t.finish().unwrap();
+        let data = std::fs::read(&path).unwrap();
+        assert_eq!(size, data.len() as u64);
+        let summary = mcap::Summary::read(&data).unwrap().expect("a summary");
+        assert_eq!(summary.stats.unwrap().message_count, 5000);
+        assert!(summary
+            .chunk_indexes
+            .iter()
+            .all(|c| c.compression == "zstd"));
+        let xs: Vec<f64> = mcap::MessageStream::new(&data)
+            .unwrap()
+            .map(|m| {
+                decode_cdr::<Vector3Stamped>(&m.unwrap().data)
+                    .unwrap()
+                    .vector
+                    .x
+            })
+            .collect();
+        assert_eq!(xs, (0..5000).map(|k| k as f64).collect::<Vec<_>>());
+        assert!(t.finish().is_err(), "finished once");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

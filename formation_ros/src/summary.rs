@@ -17,7 +17,9 @@ pub struct RecordingSummary {
     pub bytes: u64,
     /// CDR payload bytes.
     pub payload_bytes: u64,
-    /// Time spent writing, s of wall time.
+    /// Wall time (s) the node's loop spent on the recording: serializing and queueing each
+    /// message (compression and file I/O run on the recorder's own thread), plus the wait
+    /// for the writer to finish at the end.
     pub write_seconds: f64,
 }
 

@@ -39,7 +39,7 @@ use formation_msgs::{
     AccelStamped, Clock, ColorRGBA, DiagnosticArray, Header, Marker, MarkerArray, Odometry, Point,
     RosMessage, SteeringCommand, TFMessage, Time, Vector3, Vector3Stamped,
 };
-use formation_ros::bag::{Channel, Recorder};
+use formation_ros::bag::{Channel, Recorder, RecorderThread};
 use formation_ros::context::{create_context, DdsEnv};
 use formation_ros::convert::{self, StepClock};
 use formation_ros::counters::Counters;
@@ -88,8 +88,8 @@ formation_ros::typed_settings! {
         startup_timeout: f64 = "60",
         /// publish /formation/markers every this many steps (0: never)
         markers_every: i64 = "10",
-        /// publish /agent_<i>/odom and the steering point odometry every this many steps
-        odom_every: i64 = "1",
+        /// publish /agent_<i>/odom every this many steps (0: never; -1: scale with N, every ceil(N/4) steps, at most 4 odometry messages per step in all: every step up to 4 agents, every 25th at N = 100)
+        odom_every: i64 = "-1",
         /// publish /diagnostics once per second of wall time
         diagnostics: bool = "true",
         /// publish /clock (only one plant_sim of a ROS domain may: false for the others)
@@ -110,6 +110,9 @@ formation_ros::typed_settings! {
 }
 
 const LIMIT: Duration = Duration::from_secs(1);
+
+/// `odom_every = -1`: odometry of all agents together at most this many messages per step.
+const ODOM_PER_STEP: usize = 4;
 
 struct Outputs {
     csv: Option<std::io::BufWriter<std::fs::File>>,
@@ -132,7 +135,7 @@ struct Channels {
 
 /// The recording: the file, its channels and the time spent writing it.
 struct Bag {
-    rec: Recorder,
+    rec: RecorderThread,
     ch: Channels,
     seconds: f64,
 }
@@ -638,7 +641,14 @@ fn validate(
         steps,
         tf_every,
         duration,
-        odom_every: every("odom_every", s.odom_every)?,
+        odom_every: match s.odom_every {
+            -1 => n.div_ceil(ODOM_PER_STEP) as u64,
+            v => every("odom_every", v).map_err(|_| {
+                Error::config(format!(
+                    "odom_every must be >= 0 (or -1: scale with the number of agents), got {v}"
+                ))
+            })?,
+        },
         markers_every: every("markers_every", s.markers_every)?,
         rules: PlantRules {
             realtime: s.realtime,
@@ -781,8 +791,9 @@ async fn run() -> Result<()> {
                 ch.cmd
                     .push(rec.channel(&r(&topics::cmd_accel(i)), &command)?);
             }
+            // compression and file I/O on the recorder's own thread from here on
             Some(Bag {
-                rec,
+                rec: rec.spawn()?,
                 ch,
                 seconds: 0.0,
             })

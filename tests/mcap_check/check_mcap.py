@@ -6,7 +6,7 @@ Opens <dir>/run.mcap with the PyPI `mcap` reader and decodes every message with
 file), then checks against <dir>/trajectory.csv and <dir>/summary.json:
 
 * header profile `ros2`; every schema `ros2msg` named pkg/msg/Name, every channel `cdr` with
-  `offered_qos_profiles`; a summary section with statistics and chunk indexes;
+  `offered_qos_profiles`; a summary section with statistics and chunk indexes; zstd chunks;
 * message counts per topic: steps + 1 for /clock, every relative_position, the steering point,
   every odom, every cmd_accel and /formation/steering; markers every `--markers-every` steps; /tf every `--tf-every`;
   the statistics' count equals the messages read;
@@ -78,6 +78,9 @@ def main():
         summ = reader.get_summary()
         check("summary section with statistics and chunk indexes",
               summ is not None and summ.statistics is not None and len(summ.chunk_indexes) > 0)
+        comp = sorted({c.compression for c in summ.chunk_indexes})
+        check("chunks zstd-compressed (decoded by the zstandard package)", comp == ["zstd"],
+              str(comp))
         for s in summ.schemas.values():
             check(f"schema {s.name}", s.encoding == "ros2msg"
                   and re.fullmatch(r"[a-z][a-z0-9_]*/msg/[A-Za-z0-9]+", s.name) is not None
