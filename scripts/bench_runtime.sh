@@ -11,6 +11,14 @@
 #   * CPU per agent: on-CPU time of all threads of the agent processes
 #     (/proc/PID/task/*/schedstat) from the plant's first step to its exit, divided by agents
 #     and steps (lockstep) or by agents and wall time (real time);
+#   * many agents (config/swarm100.yaml, 100 agents, config/gains_swarm100.yaml): lockstep
+#     steps/s with 10 agent processes of 10 (`lock100`, target >= 150), one process of 100
+#     (`lock100x1`) and one process per agent (`lock100x100`); real time at 100 Hz with 10
+#     processes of 10 (`rt100`, --rt-seconds): overruns (plant_sim's `overrun` counter, target
+#     < 1 % of the steps), loop latency p50/p99 (bench_probe rtlat, as for N=4; target p99 <=
+#     5 ms), agent CPU (% of one core) and resident memory (VmRSS) per agent; `rtmax`: real
+#     time with 10 processes for N = 100, 200, ... (swarm formations of N/10 clusters from
+#     scripts/gen_swarm_formation.py, gains (43)), the largest N with < 1 % overruns;
 #   * under packet loss (`lossy`): an nftables rule in the namespace drops 5 % or 20 % of the
 #     DDS datagrams (UDP 7400-7700) at random. Lockstep N=4 steps/s at 0, 5 and 20 % (sim1,
 #     --steps-loss steps; the repeats interleave the three), and real time N=4 (sim1,
@@ -24,7 +32,8 @@
 #
 #   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
 #                            [--samples N] [--settle S] [--steps-loss S] [--out DIR]
-#                            [--only rtt|lock4|lock50|lock50np|rt|lossy]...
+#                            [--steps100 S] [--only rtt|lock4|lock50|lock50np|rt|lock100|
+#                             lock100x1|lock100x100|rt100|rtmax|lossy]...
 #
 # lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
 # node's spinner 6 service readers and a /clock reader, and RustDDS matches every received
@@ -32,7 +41,7 @@
 # node binaries in DIR instead of target/release (no build). BENCH_PLANT_ARGS="..." adds arguments
 # to every plant_sim (ablations, e.g. "--odom-every 0 --record false").
 #
-# Defaults: R=5, S4=10000, S50=2500, T=10, N=2000, steps-loss 2000, out target/bench. Needs
+# Defaults: R=5, S4=10000, S50=2500, S100=2000, T=10, N=2000, steps-loss 2000, out target/bench. Needs
 # root (unshare -n) and, for `lossy`, nft (nftables).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -40,6 +49,7 @@ cd "$ROOT"
 REPEATS=5
 STEPS4=10000
 STEPS50=2500
+STEPS100=2000
 RT_SECONDS=10
 SAMPLES=2000
 SETTLE=1
@@ -53,13 +63,14 @@ while [ $# -gt 0 ]; do
         --repeats) REPEATS="${2:?}"; shift 2 ;;
         --steps4) STEPS4="${2:?}"; shift 2 ;;
         --steps50) STEPS50="${2:?}"; shift 2 ;;
+        --steps100) STEPS100="${2:?}"; shift 2 ;;
         --rt-seconds) RT_SECONDS="${2:?}"; shift 2 ;;
         --samples) SAMPLES="${2:?}"; shift 2 ;;
         --settle) SETTLE="${2:?}"; shift 2 ;;
         --out) OUT="${2:?}"; shift 2 ;;
         --only) ONLY+=("${2:?}"); shift 2 ;;
         --steps-loss) STEPSLOSS="${2:?}"; shift 2 ;;
-        -h|--help) sed -n '2,36p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,45p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument \`$1\`" ;;
     esac
 done
@@ -84,6 +95,8 @@ range() { sort -g | awk 'NR==1{lo=$1} {hi=$1} END{if(NR) printf "%s-%s", lo, hi}
 # on-CPU nanoseconds of a process, all its threads
 cpu_ns() { cat /proc/"$1"/task/*/schedstat 2>/dev/null | awk '{s+=$1} END{printf "%.0f\n", s}'; }
 agents_cpu_ns() { local t=0 p; for p in "$@"; do t=$((t + $(cpu_ns "$p"))); done; echo "$t"; }
+# resident memory (kB) of processes, summed
+rss_kb() { local t=0 p v; for p in "$@"; do v=$(awk '/^VmRSS:/{print $2}' /proc/"$p"/status 2>/dev/null); t=$((t + ${v:-0})); done; echo "$t"; }
 key() { awk -v k="$1" '$1==k{print $2}' "$2"; }
 json() { grep -o "\"$1\": *[-0-9.e+]*" "$2" | head -1 | sed 's/.*: *//'; }
 
@@ -150,6 +163,7 @@ run_formation() { # ... [agent args]
         now=$(date +%s%N)
         if [ -n "$cpu0" ] && [ "$now" -ge "$next" ]; then
             echo "$now $(wc -l <"$dir/trajectory.csv" 2>/dev/null || echo 0) $(agents_cpu_ns "${agents[@]}")" >>"$dir/progress"
+            rss_kb "${agents[@]}" >"$dir/rss"
             next=$((now + 250000000))
         fi
         sleep 0.05
@@ -268,6 +282,63 @@ if want rt; then
     row "real time N=4: agent CPU per agent" "-" "$(median <"$OUT/rt.cpu") % of one core" "$(range <"$OUT/rt.cpu")"
 fi
 
+if want lock100; then
+    lockstep "lockstep N=100 (swarm100, 10 agent processes of 10, $STEPS100 steps)" config/swarm100.yaml \
+        config/gains_swarm100.yaml converge "$STEPS100" 10 100 150 lock100
+fi
+if want lock100x1; then
+    lockstep "lockstep N=100 (swarm100, 1 agent process of 100, $STEPS100 steps)" config/swarm100.yaml \
+        config/gains_swarm100.yaml converge "$STEPS100" 100 100 0 lock100x1
+fi
+if want lock100x100; then
+    lockstep "lockstep N=100 (swarm100, 100 agent processes, $STEPS100 steps)" config/swarm100.yaml \
+        config/gains_swarm100.yaml converge "$STEPS100" 1 100 0 lock100x100
+fi
+# real time, N agents in processes of K: overrun %, latency p50/p99, CPU % and RSS MB per agent
+# of each repeat into $OUT/TAG.{over,p50,p99,cpu,rss}
+realtime_many() { # config gains scenario k n tag
+    local config="$1" gains="$2" scenario="$3" k="$4" n="$5" tag="$6" steps r f wall over
+    steps=$(awk -v t="$RT_SECONDS" 'BEGIN{printf "%d", t/0.01}')
+    for x in over p50 p99 cpu rss; do : >"$OUT/$tag.$x"; done
+    for r in $(seq "$REPEATS"); do
+        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 1 "$OUT/$tag.$r" || continue
+        f="$OUT/$tag.$r/rtlat"
+        over=$(grep -o '"overrun": *[0-9]*' "$OUT/$tag.$r/summary.json" | sed 's/.*: *//')
+        awk -v o="${over:-0}" -v s="$steps" 'BEGIN{printf "%.3f\n", 100*o/s}' >>"$OUT/$tag.over"
+        key lat_p50_us "$f" >>"$OUT/$tag.p50"; key lat_p99_us "$f" >>"$OUT/$tag.p99"
+        wall=$(json wall_time_s "$OUT/$tag.$r/summary.json")
+        awk -v c="$(cat "$OUT/$tag.$r/cpu")" -v w="$wall" -v n="$n" 'BEGIN{printf "%.2f\n", 100*c/(n*w)}' >>"$OUT/$tag.cpu"
+        awk -v m="$(cat "$OUT/$tag.$r/rss" 2>/dev/null || echo 0)" -v n="$n" 'BEGIN{printf "%.2f\n", m/1024/n}' >>"$OUT/$tag.rss"
+        echo "$tag run $r: overruns $(tail -n1 "$OUT/$tag.over") %, latency p50 $(key lat_p50_us "$f") us, p99 $(key lat_p99_us "$f") us, agent CPU $(tail -n1 "$OUT/$tag.cpu") %, RSS $(tail -n1 "$OUT/$tag.rss") MB per agent" >&2
+    done
+}
+if want rt100; then
+    realtime_many config/swarm100.yaml config/gains_swarm100.yaml converge 10 100 rt100
+    o=$(median <"$OUT/rt100.over"); p99=$(median <"$OUT/rt100.p99")
+    row "real time N=100 (swarm100, 100 Hz, 10 processes of 10, ${RT_SECONDS} s): overrun steps" "< 1 %" \
+        "$o % ($(awk -v v="$o" 'BEGIN{print (v != "n/a" && v < 1) ? "yes" : "no"}'))" "$(range <"$OUT/rt100.over")"
+    row "real time N=100: plant publishes step k -> command k" "p99 <= 5 ms" \
+        "p50 $(median <"$OUT/rt100.p50") us, p99 $p99 us ($(met "$p99" "<=" 5000))" \
+        "p50 $(range <"$OUT/rt100.p50"), p99 $(range <"$OUT/rt100.p99")"
+    row "real time N=100: agent CPU / resident memory per agent" "-" \
+        "$(median <"$OUT/rt100.cpu") % of one core / $(median <"$OUT/rt100.rss") MB" \
+        "$(range <"$OUT/rt100.cpu") / $(range <"$OUT/rt100.rss")"
+fi
+if want rtmax; then
+    largest=0
+    for n in 100 200 300 400 500; do
+        cfg="$OUT/swarm$n.yaml"
+        python3 "$ROOT/scripts/gen_swarm_formation.py" --clusters $((n / 10)) --size 10 \
+            --radius $((n / 6 + 5)) >"$cfg" || die "gen_swarm_formation.py failed"
+        realtime_many "$cfg" config/gains_paper.yaml converge $((n / 10)) "$n" "rtmax$n"
+        o=$(median <"$OUT/rtmax$n.over")
+        row "real time N=$n (swarm of $((n / 10)) clusters, 100 Hz, 10 processes, ${RT_SECONDS} s): overruns, latency p99, agent CPU" \
+            "-" "$o %, p99 $(median <"$OUT/rtmax$n.p99") us, $(median <"$OUT/rtmax$n.cpu") %" "$(range <"$OUT/rtmax$n.over")"
+        if awk -v v="$o" 'BEGIN{exit !(v != "n/a" && v < 1)}'; then largest=$n; else break; fi
+    done
+    row "largest N holding 100 Hz (< 1 % overruns) with 10 agent processes" "-" "$largest" "-"
+fi
+
 # drop $1 % of the DDS datagrams arriving in this namespace (0: none)
 set_loss() {
     nft delete table inet bench_loss 2>/dev/null
@@ -349,7 +420,7 @@ fi
 
 echo
 echo "Machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'); load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "Command: scripts/bench_runtime.sh --repeats $REPEATS --steps4 $STEPS4 --steps50 $STEPS50 --rt-seconds $RT_SECONDS --samples $SAMPLES --steps-loss $STEPSLOSS (medians of $REPEATS runs)"
+echo "Command: scripts/bench_runtime.sh --repeats $REPEATS --steps4 $STEPS4 --steps50 $STEPS50 --steps100 $STEPS100 --rt-seconds $RT_SECONDS --samples $SAMPLES --steps-loss $STEPSLOSS (medians of $REPEATS runs)"
 echo
 echo "| benchmark | target | median | range over runs |"
 echo "|---|---|---|---|"

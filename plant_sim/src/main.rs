@@ -111,14 +111,19 @@ formation_ros::typed_settings! {
 
 const LIMIT: Duration = Duration::from_secs(1);
 
+/// Agent-records kept for the figures (thinned beyond it): 125 000 steps of the paper's 4
+/// agents (about 21 min at 100 Hz), 5 000 of 100 agents; about 50 MB of memory at most.
+const FIGURE_RECORDS: usize = 500_000;
+
 /// `odom_every = -1`: odometry of all agents together at most this many messages per step.
 const ODOM_PER_STEP: usize = 4;
 
 struct Outputs {
     csv: Option<std::io::BufWriter<std::fs::File>>,
     dir: Option<std::path::PathBuf>,
-    /// Every step, for the figures (kept only when there is an output directory).
-    history: Vec<StepRecord>,
+    /// The steps for the figures (kept only when there is an output directory), thinned so
+    /// that a long run's memory stays bounded ([`record::Thinned`]).
+    history: record::Thinned<StepRecord>,
 }
 
 /// The MCAP channels of the plant's topics (the order of the publishers).
@@ -709,7 +714,7 @@ async fn run() -> Result<()> {
     let mut out = Outputs {
         csv: None,
         dir: None,
-        history: Vec::new(),
+        history: record::Thinned::new(FIGURE_RECORDS / n.max(1)),
     };
     if !s.out.is_empty() {
         let dir = std::path::PathBuf::from(&s.out);
@@ -1021,7 +1026,7 @@ async fn run() -> Result<()> {
             dof,
             dt,
             edges: edges.clone(),
-            records: std::mem::take(&mut out.history),
+            records: std::mem::replace(&mut out.history, record::Thinned::new(2)).into_vec(),
             summary: figures.clone(),
         };
         let source = std::path::Path::new(&formation.source)
