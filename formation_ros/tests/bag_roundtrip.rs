@@ -27,6 +27,11 @@ fn paper_run(duration: f64) -> (Formation, formation_core::sim::SimResult) {
     (f, r)
 }
 
+/// A formation topic in the root namespace, as plant_sim records it.
+fn abs(topic: &str) -> String {
+    topics::resolve("/", topic)
+}
+
 #[test]
 fn mcap_of_a_short_run_reads_back_exactly() {
     let (f, run) = paper_run(0.5);
@@ -38,20 +43,20 @@ fn mcap_of_a_short_run_reads_back_exactly() {
     let mut rec = Recorder::create(&path).unwrap();
     let ch_clock = rec.channel::<Clock>(topics::CLOCK, &qos::CLOCK).unwrap();
     let ch_sp = rec
-        .channel::<Odometry>(topics::STEERING_POINT, &qos::LOCKSTEP)
+        .channel::<Odometry>(&abs(topics::STEERING_POINT), &qos::LOCKSTEP)
         .unwrap();
     let ch_steer = rec
-        .channel::<SteeringCommand>(topics::STEERING, &qos::LOCKSTEP)
+        .channel::<SteeringCommand>(&abs(topics::STEERING), &qos::LOCKSTEP)
         .unwrap();
     let ch_odom: Vec<_> = (1..=n)
         .map(|i| {
-            rec.channel::<Odometry>(&topics::odom(i), &qos::VIEWER)
+            rec.channel::<Odometry>(&abs(&topics::odom(i)), &qos::VIEWER)
                 .unwrap()
         })
         .collect();
     let ch_cmd: Vec<_> = (1..=n)
         .map(|i| {
-            rec.channel::<AccelStamped>(&topics::cmd_accel(i), &qos::LOCKSTEP)
+            rec.channel::<AccelStamped>(&abs(&topics::cmd_accel(i)), &qos::LOCKSTEP)
                 .unwrap()
         })
         .collect();
@@ -59,8 +64,11 @@ fn mcap_of_a_short_run_reads_back_exactly() {
         .edges
         .iter()
         .map(|&(i, j)| {
-            rec.channel::<Vector3Stamped>(&topics::relative_position(i + 1, j + 1), &qos::LOCKSTEP)
-                .unwrap()
+            rec.channel::<Vector3Stamped>(
+                &abs(&topics::relative_position(i + 1, j + 1)),
+                &qos::LOCKSTEP,
+            )
+            .unwrap()
         })
         .collect();
     assert!(rec.channel::<Clock>(topics::CLOCK, &qos::CLOCK).is_err());
@@ -86,10 +94,10 @@ fn mcap_of_a_short_run_reads_back_exactly() {
             &r.steering_velocity,
         );
         rec.write(&ch_sp, t, t, &m).unwrap();
-        put(topics::STEERING_POINT, t, cdr_bytes(&m).unwrap());
+        put(&abs(topics::STEERING_POINT), t, cdr_bytes(&m).unwrap());
         let m = convert::steering_msg(stamp, &r.steering);
         rec.write(&ch_steer, t, t, &m).unwrap();
-        put(topics::STEERING, t, cdr_bytes(&m).unwrap());
+        put(&abs(topics::STEERING), t, cdr_bytes(&m).unwrap());
         for i in 0..n {
             let m = convert::odometry(stamp, &format!("agent_{}", i + 1), &r.p[i], &r.v[i]);
             rec.write(&ch_odom[i], t, t, &m).unwrap();
@@ -146,7 +154,7 @@ fn mcap_of_a_short_run_reads_back_exactly() {
             (Clock::TYPE_NAME, Clock::DEFINITION)
         } else if ch.topic.ends_with("/cmd_accel") {
             (AccelStamped::TYPE_NAME, AccelStamped::DEFINITION)
-        } else if ch.topic == topics::STEERING {
+        } else if ch.topic == abs(topics::STEERING) {
             (SteeringCommand::TYPE_NAME, SteeringCommand::DEFINITION)
         } else if ch.topic.contains("/relative_position/") {
             (Vector3Stamped::TYPE_NAME, Vector3Stamped::DEFINITION)
@@ -187,10 +195,10 @@ fn mcap_of_a_short_run_reads_back_exactly() {
         } else if let Some(i) = agent("/cmd_accel") {
             let a: AccelStamped = decode_cdr(&m.data).unwrap();
             assert_eq!(convert::command(&a).unwrap(), r.u[i], "{topic} at step {k}");
-        } else if topic == topics::STEERING {
+        } else if topic == abs(topics::STEERING) {
             let s: SteeringCommand = decode_cdr(&m.data).unwrap();
             assert_eq!(convert::steering(&s).unwrap(), r.steering);
-        } else if topic == topics::STEERING_POINT {
+        } else if topic == abs(topics::STEERING_POINT) {
             let o: Odometry = decode_cdr(&m.data).unwrap();
             let (p, v) = convert::odometry_state(&o).unwrap();
             assert_eq!((p, v), (r.steering_point, r.steering_velocity));
@@ -202,7 +210,7 @@ fn mcap_of_a_short_run_reads_back_exactly() {
             let e = run
                 .edges
                 .iter()
-                .position(|&(i, j)| topics::relative_position(i + 1, j + 1) == topic)
+                .position(|&(i, j)| abs(&topics::relative_position(i + 1, j + 1)) == topic)
                 .expect("an edge topic");
             let (i, j) = run.edges[e];
             assert_eq!(convert::measurement(&d).unwrap(), r.p[i] - r.p[j]);

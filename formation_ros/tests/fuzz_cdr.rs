@@ -16,8 +16,9 @@ use std::time::{Duration as StdDuration, Instant};
 use formation_msgs::{
     Accel, AccelStamped, Clock, ColorRGBA, CompressedImage, DiagnosticArray, DiagnosticStatus,
     Duration, Header, KeyValue, Log, Marker, MarkerArray, MeshFile, Odometry, Point, Pose,
-    PoseWithCovariance, Quaternion, RosMessage, SteeringCommand, Time, Twist, TwistWithCovariance,
-    UVCoordinate, Vector3, Vector3Stamped, MESSAGE_TYPES, WORLD_FRAME,
+    PoseStamped, PoseWithCovariance, Quaternion, RosMessage, SteeringCommand, TFMessage, Time,
+    Transform, TransformStamped, Twist, TwistStamped, TwistWithCovariance, UVCoordinate, Vector3,
+    Vector3Stamped, MESSAGE_TYPES, WORLD_FRAME,
 };
 use formation_ros::bag::{cdr_bytes, decode_cdr};
 use formation_ros::convert;
@@ -180,6 +181,17 @@ where
     }
 }
 
+fn transform_stamped() -> TransformStamped {
+    TransformStamped {
+        header: header(12, 500_000_000, WORLD_FRAME),
+        child_frame_id: "team_a/agent_1".into(),
+        transform: Transform {
+            translation: Vector3::new(1.0, 2.0, 0.0),
+            rotation: Quaternion::new(0.0, 0.0, 0.0, 1.0),
+        },
+    }
+}
+
 fn targets() -> Vec<Target> {
     vec![
         target(Time::new(1_700_000_123, 456_789_012), no_validation),
@@ -223,6 +235,34 @@ fn targets() -> Vec<Target> {
                     &["frame_id", "vector"][..],
                 ))
             },
+        ),
+        target(
+            PoseStamped {
+                header: header(1_765_800_000, 1, WORLD_FRAME),
+                pose: pose(),
+            },
+            no_validation,
+        ),
+        target(
+            TwistStamped {
+                header: header(7, 8, "agent_2"),
+                twist: twist(),
+            },
+            no_validation,
+        ),
+        target(
+            Transform {
+                translation: Vector3::new(1.25, -3.5, 0.0),
+                rotation: Quaternion::new(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
+            },
+            no_validation,
+        ),
+        target(transform_stamped(), no_validation),
+        target(
+            TFMessage {
+                transforms: vec![transform_stamped(), transform_stamped()],
+            },
+            no_validation,
         ),
         target(
             Odometry {

@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# Soak benchmark (a benchmark, not a test of the test command): a real-time formation of N = 20
+# (scripts/gen_swarm_formation.py: 4 clusters of 5, gains synthesised for it by synth_tool)
+# at 100 Hz for --seconds (default 600) of wall time, 4 agent processes of 5, in a private
+# network namespace. Every 10 s the resident memory (VmRSS) of every process is sampled into
+# <out>/rss.tsv. At the end it prints, per process, the resident memory after the first minute
+# and at the end and its growth, and every counter of the run that is not zero (plant_sim's
+# summary.json and each agent's exit stats).
+#
+# Verdict (exit status 0 when both hold): resident memory flat (growth after the first minute
+# under 1 % for every process), and no fault counted: at the end every counter is 0 but the
+# start-up ones (no_steering_yet, no_command_yet, repeated_measurement,
+# repeated_steering_point) and viewer_writes_without_subscriber.
+#
+#   scripts/soak.sh [--seconds S] [--out DIR]
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+SECONDS_RUN=600
+OUT="$ROOT/target/soak"
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --seconds) SECONDS_RUN="${2:?}"; shift 2 ;;
+        --out) OUT="${2:?}"; shift 2 ;;
+        -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        *) echo "soak: unknown argument \`$1\`" >&2; exit 2 ;;
+    esac
+done
+export OPENBLAS_NUM_THREADS=1
+if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
+    cargo build --release -q -p agent_node -p pilot_node -p plant_sim -p synth_tool || exit 2
+    rm -rf "$OUT"; mkdir -p "$OUT"
+    python3 scripts/gen_swarm_formation.py --clusters 4 --size 5 --radius 8 --duration "$SECONDS_RUN" \
+        >"$OUT/swarm20.yaml" || exit 2
+    ./target/release/synth_tool synth --config "$OUT/swarm20.yaml" --out "$OUT/gains_swarm20.yaml" \
+        --quiet || exit 2
+    exec tests/e2e/run.sh --netns "$0" --seconds "$SECONDS_RUN" --out "$OUT"
+fi
+
+launch_scripts/run_formation.sh --config "$OUT/swarm20.yaml" --gains "$OUT/gains_swarm20.yaml" \
+    --scenario converge --realtime --agents-per-process 5 --out "$OUT/run" >"$OUT/launch.log" 2>&1 &
+L=$!
+: >"$OUT/rss.tsv"
+t0=$SECONDS
+while kill -0 "$L" 2>/dev/null; do
+    if [ -f "$OUT/run/logs/pids" ]; then
+        while read -r name pid; do
+            rss=$(awk '/^VmRSS:/{print $2}' "/proc/$pid/status" 2>/dev/null)
+            [ -n "$rss" ] && printf '%s\t%s\t%s\n' "$((SECONDS - t0))" "$name" "$rss" >>"$OUT/rss.tsv"
+        done <"$OUT/run/logs/pids"
+    fi
+    for _ in $(seq 100); do kill -0 "$L" 2>/dev/null || break; sleep 0.1; done
+done
+wait "$L"
+status=$?
+[ $status -eq 0 ] || { echo "soak: the run failed (status $status):" >&2; tail -n 20 "$OUT/launch.log" >&2; exit 1; }
+
+echo "Soak: N = 20 real time at 100 Hz for $SECONDS_RUN s (4 agent processes of 5), $(nproc) cores, load average at the end $(cut -d' ' -f1-3 /proc/loadavg)"
+echo
+echo "| process | RSS after 60 s | RSS at the end | growth |"
+echo "|---|---|---|---|"
+flat=1
+for name in $(cut -f2 "$OUT/rss.tsv" | sort -u); do
+    read -r first last < <(awk -F'\t' -v n="$name" '$2==n && $1>=60 && !f {f=$3} $2==n {l=$3} END{print f+0, l+0}' "$OUT/rss.tsv")
+    g=$(awk -v a="$first" -v b="$last" 'BEGIN{ if (a>0) printf "%.2f", 100*(b-a)/a; else print "n/a" }')
+    echo "| $name | $((first / 1024)) MiB ($first kB) | $((last / 1024)) MiB ($last kB) | $g % |"
+    awk -v g="$g" 'BEGIN{exit !(g != "n/a" && g < 1)}' || flat=0
+done
+echo
+allowed='^(no_steering_yet|no_command_yet|repeated_measurement|repeated_steering_point|viewer_writes_without_subscriber)$'
+bad=0
+echo "Counters (nonzero):"
+plant=$(grep -o '"counters": *{[^}]*}' "$OUT/run/summary.json" | sed 's/"counters": *//')
+echo "- plant_sim: $plant"
+for kv in $(echo "$plant" | tr -d '{} "' | tr ',' ' '); do
+    k=${kv%%:*}; [[ "$k" =~ $allowed ]] || bad=1
+done
+for f in "$OUT"/run/logs/agents_*.log "$OUT/run/logs/pilot.log"; do
+    grep -o 'stopping; stats .*' "$f" | while read -r line; do echo "- $(basename "$f" .log): ${line#stopping; stats }"; done
+    for kv in $(grep -o 'stopping; stats .*' "$f" | grep -o '"counters":{[^}]*}' | sed 's/"counters"://' | tr -d '{} "' | tr ',' ' '); do
+        k=${kv%%:*}; [ -n "$k" ] && { [[ "$k" =~ $allowed ]] || echo "$k" >>"$OUT/unexpected"; }
+    done
+done
+[ -s "$OUT/unexpected" ] && bad=1
+echo
+echo "final formation error: $(grep -o '"final_formation_error": *[-0-9.e]*' "$OUT/run/summary.json" | sed 's/.*: *//') m"
+if [ $flat = 1 ] && [ $bad = 0 ]; then
+    echo "soak: passed (resident memory flat, no fault counter)"
+    exit 0
+fi
+echo "soak: FAILED (memory flat: $flat; unexpected counters: $(sort -u "$OUT/unexpected" 2>/dev/null | tr '\n' ' '))"
+exit 1
