@@ -23,6 +23,9 @@
 //! * Pole region (section 6): `D(0, r) ∩ D(qc, rho)`, decay bound `sigma = qc + rho`.
 //! * Comparison baseline (section 7): the observer-based consensus protocol of Zhang and Chen
 //!   (2017) on the same plant and scenarios, in [`zhang_chen`].
+//! * Real robots: yaw, body/world frames, the velocity setpoint that integrates `u_i` for
+//!   velocity-driven robots, and the look-ahead point of differential-drive robots, in
+//!   [`robot`].
 
 #![deny(missing_docs)]
 
@@ -36,6 +39,7 @@ pub mod lti;
 pub mod pilot;
 pub mod plant;
 pub mod poles;
+pub mod robot;
 pub mod sampled;
 pub mod sim;
 pub mod vstruct;
