@@ -139,6 +139,22 @@ reasons! {
     ViewerWriteSkipped => "viewer_writes_without_subscriber", Info;
     /// Test hook: a NaN sample published on purpose.
     InjectedNan => "injected_nan", Info;
+    // ---- robot inputs and outputs (agent_node --sensing poses | odometry, --output ...) ----
+    /// A robot pose or odometry sample that could not be decoded.
+    RobotInputUnreadable => "dropped_robot_input_unreadable", Warn;
+    /// A robot pose or odometry sample with NaN/inf or a zero quaternion.
+    RobotInputInvalid => "dropped_robot_input_invalid", Warn;
+    /// A robot pose or odometry sample in a frame other than `world_frame`.
+    RobotInputWrongFrame => "dropped_robot_input_wrong_frame", Warn;
+    /// A tick with the agent's own pose older than `sensor_timeout` (or none yet): a zero
+    /// velocity command (none with `--output accel`).
+    OwnPoseStale => "own_pose_stale", Warn;
+    /// A tick whose acceleration command exceeded `max_accel` (clamped).
+    SaturatedAccel => "saturated_accel", Warn;
+    /// A tick whose velocity setpoint hit `max_speed` (clamped).
+    SaturatedSpeed => "saturated_speed", Warn;
+    /// A tick whose unicycle yaw rate hit `max_yaw_rate` (clamped).
+    SaturatedYawRate => "saturated_yaw_rate", Warn;
 }
 
 impl fmt::Display for Reason {

@@ -9,11 +9,14 @@
 //! * [`agent::AgentMachine`]: one agent's controller loop (agent_node);
 //! * [`plant::PlantMachine`]: the plant, the sensors' timing and the commands' bookkeeping
 //!   (plant_sim);
-//! * [`pilot::PilotMachine`]: the pilot's answers to the steering point (pilot_node).
+//! * [`pilot::PilotMachine`]: the pilot's answers to the steering point (pilot_node);
+//! * [`robot::RobotAgentMachine`]: one agent on real robots, poses in, velocity commands out
+//!   (agent_node `--sensing poses | odometry`).
 
 pub mod agent;
 pub mod pilot;
 pub mod plant;
+pub mod robot;
 
 use crate::reason::Reason;
 
