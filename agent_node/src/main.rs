@@ -12,6 +12,10 @@
 //! `/formation/steering` once (on the node of its first agent) and hands every command to each
 //! hosted agent: per-agent readers of the same topic in one participant would make RustDDS
 //! decode and acknowledge every steering command once per agent.
+//!
+//! With `--sensing poses | odometry` (real robots, [`robot`]) each agent reads the poses of
+//! itself and its neighbours instead, runs its own timer, and publishes `cmd_accel` or
+//! `cmd_vel` (`--output`); the rules are `formation_ros::machine::robot::RobotAgentMachine`.
 
 use std::time::{Duration, Instant};
 
@@ -21,6 +25,8 @@ use formation_ros::context::{create_context, DdsEnv};
 use formation_ros::convert::StepClock;
 use formation_ros::diagnostics;
 use formation_ros::machine::agent::{AgentInput, AgentMachine, AgentRules};
+use formation_ros::machine::robot::{check_modes, Output, Sensing};
+
 use formation_ros::machine::Action;
 use formation_ros::matched::Subscribers;
 use formation_ros::node::{self, RosNode};
@@ -30,6 +36,8 @@ use formation_ros::ros_args::CommandLine;
 use formation_ros::settings::{self, timeout_or_periods, Settings};
 use formation_ros::{load, qos, topics, Error, Result};
 use tokio::sync::mpsc;
+
+mod robot;
 
 const PROGRAM: &str = "agent_node";
 const ABOUT: &str =
@@ -48,9 +56,9 @@ formation_ros::typed_settings! {
         agents: String = "",
         /// real-time mode: compute on each complete measurement set (default: lockstep)
         realtime: bool = "false",
-        /// real time: a sensor silent longer than this (s) is dropped from eta until it returns; 0 = 5 sample periods
+        /// real time and --sensing poses|odometry: a sensor (a neighbour's pose) silent longer than this (s) is dropped from eta until it returns, and an own pose older than this gives a zero velocity command; 0 = 5 sample periods
         sensor_timeout: f64 = "0",
-        /// real time: a steering command older than this (s) is replaced by f = tau = 0 and the last attitude; 0 = 5 sample periods
+        /// real time: a steering command older than this (s; by stamps, or by arrival with --sensing poses|odometry) is replaced by f = tau = 0 and the last attitude; 0 = 5 sample periods
         steering_timeout: f64 = "0",
         /// lockstep: inputs quiet this long (s) before joining at the newest complete step
         join_quiet: f64 = "0.02",
@@ -60,6 +68,22 @@ formation_ros::typed_settings! {
         exit_at: String = "",
         /// offer the rcl_interfaces parameter services (ros2 param ...)
         parameter_services: bool = "true",
+        /// inputs: `relative` (agent_<i>/relative_position/agent_<j>; lockstep, or real time with --realtime), `poses` (agent_<j>/pose, geometry_msgs/PoseStamped) or `odometry` (agent_<j>/odom, nav_msgs/Odometry) of the agent itself and each neighbour j; with poses/odometry the agent forms delta_ij itself and always runs its own timer at the formation file's sample_time, on the wall clock or on /clock with `-p use_sim_time:=true` (never lockstep, whatever --realtime says), taking the latest sample of each input no older than sensor_timeout, whatever its stamp
+        sensing: Sensing = "relative",
+        /// commands: `accel` (agent_<i>/cmd_accel, u_i), `velocity` (agent_<i>/cmd_vel, holonomic robot: the velocity setpoint in the body frame, angular.z = 0) or `unicycle` (agent_<i>/cmd_vel, differential drive: v and omega of the look-ahead point); velocity and unicycle need --sensing poses or odometry
+        output: Output = "accel",
+        /// --output velocity|unicycle: publish geometry_msgs/TwistStamped (Jazzy's diff_drive_controller) instead of geometry_msgs/Twist
+        cmd_vel_stamped: bool = "false",
+        /// --sensing poses|odometry: the frame of every pose (header.frame_id); samples in another frame are dropped and counted
+        world_frame: String = "world",
+        /// --output velocity|unicycle: largest speed of the commanded point (m/s); the velocity setpoint is clamped to it
+        max_speed: f64 = "1.0",
+        /// --output velocity|unicycle: largest acceleration (m/s^2) integrated into the velocity setpoint
+        max_accel: f64 = "2.0",
+        /// --output unicycle: largest yaw rate (rad/s)
+        max_yaw_rate: f64 = "3.0",
+        /// --output unicycle: distance l (m) of the look-ahead point ahead of the wheel axle; the formation shape applies to the look-ahead points
+        lookahead: f64 = "0.2",
     }
 }
 
@@ -139,6 +163,19 @@ async fn run() -> Result<()> {
         formation
     };
     let gains = load::gains(&s.gains, &formation)?;
+    check_modes(s.sensing, s.output, formation.dof)?;
+    if s.sensing != Sensing::Relative {
+        return robot::run(robot::Setup {
+            cl,
+            settings: s,
+            resolved,
+            formation,
+            gains,
+            numbers,
+            identities,
+        })
+        .await;
+    }
     let dt = formation.sample_time;
     let clock = StepClock::new(dt);
     if !(s.join_quiet.is_finite() && s.join_quiet >= 0.0) {

@@ -10,9 +10,10 @@
 //! `v_world = R(theta) v_body` ([`world_from_body`]), `v_body = R(theta)^T v_world`
 //! ([`body_from_world`]).
 //!
-//! * **Yaw from a quaternion** `q = (x, y, z, w)` (scalar last, as ROS): `theta = atan2(2 (w z
-//!   + x y), w^2 + x^2 - y^2 - z^2)` ([`yaw_of`]); homogeneous in `q`, so a quaternion that is
-//!   not quite unit gives the same yaw. For a robot with small roll and pitch.
+//! * **Yaw from a quaternion** `q = (x, y, z, w)` (scalar last, as ROS):
+//!   `theta = atan2(2 (w z + x y), w^2 + x^2 - y^2 - z^2)` ([`yaw_of`]); homogeneous in `q`,
+//!   so a quaternion that is not quite unit gives the same yaw. For a robot with small roll
+//!   and pitch.
 //! * **Velocity setpoint** ([`VelocitySetpoint`]). The controller commands an acceleration
 //!   `u_k` (m/s^2) held on `[t_k, t_k + dt)`; a velocity-driven robot is given the velocity the
 //!   double integrator would have: with the integrator state `v_k` (the velocity setpoint),

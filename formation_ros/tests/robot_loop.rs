@@ -174,7 +174,7 @@ fn run(output: Output, limits: Limits, lookahead: f64, lag: f64, duration: f64) 
         let t = k as f64 * H;
         // 1. poses taken now (each robot with its own phase), delivered LATENCY later
         for (i, r) in robots.iter().enumerate() {
-            if (k + i as u64 * 3) % POSE_EVERY == 0 {
+            if (k + i as u64 * 3).is_multiple_of(POSE_EVERY) {
                 in_flight.push((k + LATENCY, i, r.pose(t + offsets[i % 4])));
             }
         }
@@ -194,7 +194,7 @@ fn run(output: Output, limits: Limits, lookahead: f64, lag: f64, duration: f64) 
             }
         }
         // 2. the pilot at the sample time
-        if k % pilot_every == 0 {
+        if k.is_multiple_of(pilot_every) {
             steering = pilot.step(t, None);
             let msg = convert::steering_msg(Time::from_secs_f64(t), &steering);
             for m in machines.iter_mut() {
@@ -222,7 +222,7 @@ fn run(output: Output, limits: Limits, lookahead: f64, lag: f64, duration: f64) 
         if k + 1000 == steps {
             mean_1s_before = mean(&robots);
         }
-        if k > 0 && k % 5000 == 0 {
+        if k > 0 && k.is_multiple_of(5000) {
             at.push((t, e));
         }
         // 4. the robots move

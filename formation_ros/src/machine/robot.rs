@@ -166,12 +166,13 @@ pub enum RobotInput {
         /// The sample.
         sample: std::result::Result<PoseStamped, String>,
     },
-    /// A sample of `agent_<j>/odom`, `agent` = j - 1, or why it could not be read.
+    /// A sample of `agent_<j>/odom`, `agent` = j - 1, or why it could not be read (boxed:
+    /// an odometry message is ten times the size of a pose).
     Odometry {
         /// Agent index j - 1.
         agent: usize,
         /// The sample.
-        sample: std::result::Result<Odometry, String>,
+        sample: std::result::Result<Box<Odometry>, String>,
     },
     /// A sample of `formation/steering`, or why it could not be read.
     Steering(std::result::Result<SteeringCommand, String>),
@@ -1129,7 +1130,7 @@ mod tests {
                 },
                 RobotInput::Odometry {
                     agent: 0,
-                    sample: Ok(odom),
+                    sample: Ok(Box::new(odom)),
                 },
                 RobotInput::Steering(Err("bad".into())),
                 // an agent this loop does not read: ignored, not counted
@@ -1166,7 +1167,7 @@ mod tests {
             o.pose.pose.orientation = Quaternion::new(q.x, q.y, q.z, q.w);
             RobotInput::Odometry {
                 agent,
-                sample: Ok(o),
+                sample: Ok(Box::new(o)),
             }
         };
         // agent 1 at -0.1 driving forward (world +y) at 0.4 m/s; others at the origin
@@ -1197,9 +1198,8 @@ mod tests {
     fn saturation_is_counted() {
         let mut m = machine(Output::Velocity);
         feed(&mut m, 0.0, vec![steer(0.0)]);
-        let mut t = 0.0;
         for k in 0..200 {
-            t = k as f64 * DT;
+            let t = k as f64 * DT;
             feed(&mut m, t, all_poses(t, 10.0));
             let tw = twist(&m.on_tick(t));
             assert!(tw.linear.x.hypot(tw.linear.y) <= 1.0 + 1e-12);
@@ -1211,7 +1211,7 @@ mod tests {
         let mut m = machine(Output::Unicycle);
         feed(&mut m, 0.0, vec![steer(0.0)]);
         for k in 0..50 {
-            t = k as f64 * DT;
+            let t = k as f64 * DT;
             feed(
                 &mut m,
                 t,
