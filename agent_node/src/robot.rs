@@ -36,6 +36,7 @@ use formation_ros::reason::Reason;
 use formation_ros::ros_args::CommandLine;
 use formation_ros::settings::{timeout_or_periods, Settings};
 use formation_ros::{convert, qos, topics, Error, Result};
+use ros2_client::qos::History;
 use ros2_client::Publisher;
 use tokio::sync::mpsc;
 
@@ -151,7 +152,12 @@ pub async fn run(setup: Setup) -> Result<()> {
                 rn.subscription::<SteeringCommand>(topics::STEERING, qos::reader(true, false))?;
             node::forward(sub, tx.clone(), Ev::Steering);
             if use_sim_time {
-                let sub = rn.subscription::<Clock>(topics::CLOCK, qos::CLOCK)?;
+                // rclcpp's ClockQoS with a deeper reader cache: every /clock sample is a
+                // tick, and two that arrive before the reader task runs must both be seen
+                let sub = rn.subscription::<Clock>(
+                    topics::CLOCK,
+                    qos::CLOCK.history(History::KeepLast { depth: 64 }),
+                )?;
                 node::forward(sub, tx.clone(), Ev::Clock);
             }
             if s.diagnostics {
@@ -243,10 +249,10 @@ pub async fn run(setup: Setup) -> Result<()> {
                     Ev::Clock(Ok(c)) => {
                         let tc = c.clock.to_secs_f64();
                         sim_now = Some(tc);
+                        // every machine sees every /clock: it ticks when one is due (within
+                        // its rounding tolerance), and does nothing otherwise
                         for (idx, m) in machines.iter_mut().enumerate() {
-                            if m.poll_timeout().is_some_and(|d| tc >= d) {
-                                actions.push((idx, m.on_tick(tc)));
-                            }
+                            actions.push((idx, m.on_tick(tc)));
                         }
                         None
                     }
@@ -268,9 +274,7 @@ pub async fn run(setup: Setup) -> Result<()> {
             _ = tokio::time::sleep_until(wake), if timer.is_some() => {
                 let t = now(sim_now);
                 for (idx, m) in machines.iter_mut().enumerate() {
-                    if m.poll_timeout().is_some_and(|d| t >= d) {
-                        actions.push((idx, m.on_tick(t)));
-                    }
+                    actions.push((idx, m.on_tick(t)));
                 }
             }
             _ = diag_tick.tick() => {

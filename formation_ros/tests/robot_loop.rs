@@ -110,6 +110,7 @@ struct Figures {
     /// Ticks summed over the agents, and faults counted.
     ticks: u64,
     own_pose_stale: u64,
+    overruns: u64,
     steering_timeouts: u64,
     sensor_timeouts: u64,
 }
@@ -203,13 +204,12 @@ fn run(output: Output, limits: Limits, lookahead: f64, lag: f64, duration: f64) 
         }
         // 3. the agents' timers
         for (i, m) in machines.iter_mut().enumerate() {
-            if m.poll_timeout().is_some_and(|d| t >= d) {
-                for a in m.on_tick(t) {
-                    if let Action::Publish(RobotCommand::Twist(tw)) = a {
-                        peak_speed = peak_speed.max(tw.linear.x.hypot(tw.linear.y));
-                        peak_yaw_rate = peak_yaw_rate.max(tw.angular.z.abs());
-                        robots[i].cmd = tw;
-                    }
+            // woken at every step: the machine ticks when one is due
+            for a in m.on_tick(t) {
+                if let Action::Publish(RobotCommand::Twist(tw)) = a {
+                    peak_speed = peak_speed.max(tw.linear.x.hypot(tw.linear.y));
+                    peak_yaw_rate = peak_yaw_rate.max(tw.angular.z.abs());
+                    robots[i].cmd = tw;
                 }
             }
         }
@@ -247,6 +247,7 @@ fn run(output: Output, limits: Limits, lookahead: f64, lag: f64, duration: f64) 
         ],
         ticks: machines.iter().map(|m| m.ticks()).sum(),
         own_pose_stale: sum(Reason::OwnPoseStale),
+        overruns: sum(Reason::Overrun),
         steering_timeouts: sum(Reason::SteeringTimeout),
         sensor_timeouts: sum(Reason::SensorTimeout),
     }
@@ -284,7 +285,7 @@ fn holonomic_robots_with_a_lag_reach_the_formation() {
     assert!(fig.final_error < 0.05, "{}", fig.final_error);
     // 4 agents x (2000 + 1) ticks at 0.01 s over 20 s
     assert_eq!(fig.ticks, 4 * 2001);
-    assert_eq!(fig.steering_timeouts + fig.sensor_timeouts, 0);
+    assert_eq!(fig.steering_timeouts + fig.sensor_timeouts + fig.overruns, 0);
 }
 
 #[test]
@@ -293,7 +294,7 @@ fn unicycle_robots_with_a_lag_reach_the_formation_of_their_lookahead_points() {
     report("unicycle l = 0.2 m, wide limits", &fig);
     assert!(fig.final_error < 0.05, "{}", fig.final_error);
     assert_eq!(fig.ticks, 4 * 2001);
-    assert_eq!(fig.steering_timeouts + fig.sensor_timeouts, 0);
+    assert_eq!(fig.steering_timeouts + fig.sensor_timeouts + fig.overruns, 0);
 }
 
 /// Limits of a small robot (1 m/s, 2 m/s^2, 3 rad/s; agent_node's defaults): the start of sim1

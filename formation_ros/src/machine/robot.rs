@@ -11,7 +11,8 @@
 //! a zero quaternion, or unreadable, is dropped and counted ([`Reason`]).
 //!
 //! **Timer.** The machine runs its own timer at the formation's sample time `dt`: the first
-//! [`RobotAgentMachine::on_tick`] starts it, then it wants a tick every `dt`
+//! [`RobotAgentMachine::on_tick`] starts it (with `--output accel`, the first one once its own
+//! pose and a steering command are in), then it wants a tick every `dt`
 //! ([`RobotAgentMachine::poll_timeout`]); a tick more than one period late skips the missed
 //! ticks (counted as [`Reason::Overrun`]). At each tick it takes the latest sample of each
 //! input:
@@ -528,7 +529,23 @@ impl RobotAgentMachine {
     /// When the machine next wants [`RobotAgentMachine::on_tick`] (s): at once before the
     /// first tick, then every sample time (`t_0 + n dt`, from the first tick `t_0`).
     pub fn poll_timeout(&self) -> Option<f64> {
+        if self.timer.is_none() && !self.may_start() {
+            return None;
+        }
         Some(self.due().unwrap_or(f64::NEG_INFINITY))
+    }
+
+    /// Whether the timer may start: at once for the velocity outputs (a zero Twist until the
+    /// inputs come); with `--output accel`, which publishes nothing without them, once the own
+    /// pose and a steering command are in, so that the first tick answers them (plant_sim's
+    /// real-time warm-up waits for a command stamped at its step 0, `/clock` 0).
+    fn may_start(&self) -> bool {
+        self.rules.output != Output::Accel
+            || (self.steering.is_some()
+                && self
+                    .tracks
+                    .get(&self.agent.index())
+                    .is_some_and(|t| t.fix.is_some()))
     }
 
     fn due(&self) -> Option<f64> {
@@ -540,6 +557,9 @@ impl RobotAgentMachine {
     pub fn on_tick(&mut self, now: f64) -> Vec<RobotAction> {
         let mut out = Vec::new();
         let dt = self.rules.sample_time;
+        if self.timer.is_none() && !self.may_start() {
+            return out;
+        }
         let (t0, n) = *self.timer.get_or_insert((now, 0));
         let due = t0 + n as f64 * dt;
         if now < due - TICK_TOLERANCE {
@@ -958,6 +978,10 @@ mod tests {
         assert!(times.windows(2).all(|w| (w[1] - w[0] - DT).abs() < 1.5e-3));
         assert!(m.on_tick(m.poll_timeout().unwrap() - 1e-4).is_empty());
         assert_eq!(m.ticks(), 100);
+        // a wake a rounding error early (a /clock of k dt against t_0 + n dt) is the tick
+        let due = m.poll_timeout().unwrap();
+        assert_eq!(m.on_tick(due - 1e-12).len(), 1, "zero twist");
+        assert_eq!(m.ticks(), 101);
         let due = m.poll_timeout().unwrap();
         m.on_tick(due + 3.5 * DT);
         assert_eq!(m.counters().get(Reason::Overrun), 1);
@@ -1041,8 +1065,17 @@ mod tests {
     #[test]
     fn accel_output_holds_its_tongue_without_own_pose() {
         let mut m = machine(Output::Accel);
+        // the timer waits for the own pose and a steering command
+        assert_eq!(m.poll_timeout(), None);
         feed(&mut m, 0.0, vec![steer(0.0)]);
-        assert!(commands(&m.on_tick(0.0)).is_empty());
+        assert!(m.on_tick(0.0).is_empty());
+        assert_eq!((m.ticks(), m.poll_timeout()), (0, None));
+        feed(&mut m, 0.005, all_poses(0.0, 0.0));
+        assert_eq!(m.poll_timeout(), Some(f64::NEG_INFINITY));
+        // the first tick answers at once (plant_sim's warm-up repeats /clock 0)
+        assert_eq!(accel(&m.on_tick(0.0)), Vector3::zeros());
+        // stale own pose: nothing published, counted
+        assert!(commands(&m.on_tick(0.1)).is_empty());
         assert_eq!(m.counters().get(Reason::OwnPoseStale), 1);
     }
 
