@@ -285,7 +285,10 @@ fn holonomic_robots_with_a_lag_reach_the_formation() {
     assert!(fig.final_error < 0.05, "{}", fig.final_error);
     // 4 agents x (2000 + 1) ticks at 0.01 s over 20 s
     assert_eq!(fig.ticks, 4 * 2001);
-    assert_eq!(fig.steering_timeouts + fig.sensor_timeouts + fig.overruns, 0);
+    assert_eq!(
+        fig.steering_timeouts + fig.sensor_timeouts + fig.overruns,
+        0
+    );
 }
 
 #[test]
@@ -294,7 +297,10 @@ fn unicycle_robots_with_a_lag_reach_the_formation_of_their_lookahead_points() {
     report("unicycle l = 0.2 m, wide limits", &fig);
     assert!(fig.final_error < 0.05, "{}", fig.final_error);
     assert_eq!(fig.ticks, 4 * 2001);
-    assert_eq!(fig.steering_timeouts + fig.sensor_timeouts + fig.overruns, 0);
+    assert_eq!(
+        fig.steering_timeouts + fig.sensor_timeouts + fig.overruns,
+        0
+    );
 }
 
 /// Limits of a small robot (1 m/s, 2 m/s^2, 3 rad/s; agent_node's defaults): the start of sim1
