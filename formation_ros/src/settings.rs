@@ -374,7 +374,7 @@ impl Settings {
             "use_sim_time".to_string(),
             (
                 ParameterValue::Boolean(self.use_sim_time),
-                "ROS 2 convention; this node takes time from message stamps, not /clock"
+                "ROS 2 convention; the nodes take time from message stamps, not /clock, except agent_node --sensing poses|odometry, whose timer runs on /clock when true"
                     .to_string(),
             ),
         );

@@ -844,6 +844,7 @@ mod tests {
     use formation_core::lti::Controller;
     use formation_msgs::{Header, Point, Pose, Quaternion, Time};
     use nalgebra::DMatrix;
+    use proptest::prelude::*;
     use std::f64::consts::FRAC_PI_2;
 
     const DT: f64 = 0.01;
@@ -1297,5 +1298,114 @@ mod tests {
         assert!(
             RobotAgentMachine::new(agent(), 1, rules(Sensing::Relative, Output::Accel)).is_err()
         );
+    }
+
+    fn hostile() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -100.0..100.0f64,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(1e300),
+            Just(-1e-300),
+            Just(0.0),
+        ]
+    }
+
+    #[derive(Debug, Clone)]
+    enum Event {
+        Input(RobotInput),
+        Tick,
+    }
+
+    fn event() -> impl Strategy<Value = Event> {
+        let frame = prop_oneof![
+            Just("world".to_string()),
+            Just("map".to_string()),
+            Just(String::new())
+        ];
+        let pose = (
+            0..5usize,
+            hostile(),
+            hostile(),
+            hostile(),
+            hostile(),
+            hostile(),
+            frame.clone(),
+        )
+            .prop_map(|(agent, stamp, x, y, qz, qw, frame)| {
+                let mut m = pose_msg(0.0, x, y, 0.0);
+                m.header.stamp = Time::try_from_secs_f64(stamp).unwrap_or(Time::MAX);
+                m.header.frame_id = frame;
+                m.pose.orientation = Quaternion::new(0.0, 0.0, qz, qw);
+                Event::Input(RobotInput::Pose {
+                    agent,
+                    sample: Ok(m),
+                })
+            });
+        let odom = (0..5usize, hostile(), hostile(), hostile(), hostile(), frame).prop_map(
+            |(agent, x, vx, wz, qw, frame)| {
+                let mut o = convert::odometry(
+                    Time::ZERO,
+                    "b",
+                    &Vector3::new(x, 0.0, 0.0),
+                    &Vector3::new(vx, 0.0, 0.0),
+                );
+                o.header.frame_id = frame;
+                o.twist.twist.angular.z = wz;
+                o.pose.pose.orientation.w = qw;
+                Event::Input(RobotInput::Odometry {
+                    agent,
+                    sample: Ok(Box::new(o)),
+                })
+            },
+        );
+        let steering = (hostile(), hostile()).prop_map(|(f, qw)| {
+            let mut m = convert::steering_msg(Time::ZERO, &CoreSteering::default());
+            m.linear_acceleration.x = f;
+            m.orientation.w = qw;
+            Event::Input(RobotInput::Steering(Ok(m)))
+        });
+        prop_oneof![
+            3 => pose,
+            2 => odom,
+            1 => steering,
+            1 => Just(Event::Input(RobotInput::Pose { agent: 0, sample: Err("x".into()) })),
+            3 => Just(Event::Tick),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// Hostile inputs (NaN, inf, huge values, wrong frames, unknown agents, any stamp) and
+        /// ticks at random times: never a panic, every command finite and within the limits.
+        #[test]
+        fn hostile_inputs_never_break_the_limits(
+            events in proptest::collection::vec((event(), 0.0..0.05f64), 1..80),
+            output in prop_oneof![Just(Output::Accel), Just(Output::Velocity), Just(Output::Unicycle)],
+            sensing in prop_oneof![Just(Sensing::Poses), Just(Sensing::Odometry)],
+        ) {
+            let mut m = RobotAgentMachine::new(agent(), 1, rules(sensing, output)).unwrap();
+            let mut now = 0.0;
+            for (e, dt) in events {
+                now += dt;
+                let out = match e {
+                    Event::Input(i) => m.on_input(now, i),
+                    Event::Tick => m.on_tick(now),
+                };
+                for c in commands(&out) {
+                    match c {
+                        RobotCommand::Accel(u) => prop_assert!(u.iter().all(|x| x.is_finite())),
+                        RobotCommand::Twist(t) => {
+                            prop_assert!(t.is_finite(), "{t:?}");
+                            prop_assert!(t.linear.x.hypot(t.linear.y) <= 1.0 + 1e-9, "{t:?}");
+                            prop_assert!(t.angular.z.abs() <= 1.5 + 1e-9, "{t:?}");
+                        }
+                    }
+                }
+                m.health(now);
+            }
+        }
     }
 }
