@@ -511,9 +511,14 @@ impl RobotAgentMachine {
     ) {
         let l = self.rules.offset();
         let point = robot::lookahead_point(&p, yaw, l);
+        let timeout = self.rules.sensor_timeout;
         let Some(track) = self.tracks.get_mut(&agent) else {
             return;
         };
+        if track.fix.is_some_and(|f| now - f.arrival > timeout) {
+            // after a silence the last pose is too old to difference against
+            track.difference = PoseDifference::new();
+        }
         let velocity = match velocity {
             Some(v) => Some(v),
             None => track.difference.update(stamp, &point),
@@ -1054,10 +1059,13 @@ mod tests {
             "restarts from the measured velocity"
         );
         assert!(m.health(t).degraded.unwrap().contains("own pose"));
-        // back: two poses give the velocity estimate again, then it controls
-        feed(&mut m, t + 0.001, steered(all_poses(t, 0.5)));
+        // back: one pose after the silence gives no velocity estimate (not differenced
+        // across the gap), two do, then it controls
         t += DT;
         feed(&mut m, t, steered(all_poses(t, 0.5)));
+        assert_eq!(twist(&m.on_tick(t)), Twist::default());
+        feed(&mut m, t + 0.005, steered(all_poses(t + 0.005, 0.5)));
+        t += DT;
         assert_ne!(twist(&m.on_tick(t)), Twist::default());
         assert!(m.health(t).degraded.is_none());
     }
