@@ -26,7 +26,6 @@ use formation_ros::convert::StepClock;
 use formation_ros::diagnostics;
 use formation_ros::machine::agent::{AgentInput, AgentMachine, AgentRules};
 use formation_ros::machine::robot::{check_modes, Output, Sensing};
-
 use formation_ros::machine::Action;
 use formation_ros::matched::Subscribers;
 use formation_ros::node::{self, RosNode};

@@ -162,9 +162,10 @@ impl Limits {
             ("max_yaw_rate", max_yaw_rate, "rad/s"),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(CoreError::numerical(
+                return Err(CoreError::config(
                     "robot limits",
-                    format!("{name} must be finite and > 0 {unit}, got {v}"),
+                    name,
+                    format!("must be finite and > 0 {unit}, got {v}"),
                 ));
             }
         }
