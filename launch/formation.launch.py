@@ -16,12 +16,13 @@
 #   realtime            real-time mode instead of lockstep [false]
 #   sensing             agent_node --sensing relative|poses|odometry ['': agent_node's default]
 #   output              agent_node --output accel|velocity|unicycle ['': agent_node's default]
+#   steering_point      pilot_node --steering-point plant|poses|odometry ['': pilot_node's default]
+#   publish_clock       plant_sim publishes /clock (false in all but one formation of a domain) [true]
 #   plant_sim           start plant_sim (false: real vehicles, or a simulator of your own) [true]
 #   out                 plant_sim --out: directory for trajectory.csv, run.mcap, ... ['': none]
 #
-# `sensing` and `output` are passed to agent_node only when set (non-empty): the agent_node
-# of today has neither option and then refuses to start (`unknown option`), which stops the
-# launch (below) with that message instead of running something other than what was asked.
+# `sensing`, `output` and `steering_point` are passed only when set (non-empty): at their
+# defaults the nodes' own defaults apply.
 # Topics are relative names resolved in the node's namespace, so `namespace` moves the whole
 # formation: nodes /NS/agent_<i>, topics /NS/agent_<i>/..., /NS/formation/..., frames
 # NS/agent_<i>; /clock, /tf, /rosout and /diagnostics stay global. With two formations on one
@@ -52,6 +53,8 @@ ARGUMENTS = [
     ('realtime', 'false', 'real-time mode instead of lockstep'),
     ('sensing', '', "agent_node --sensing relative|poses|odometry (empty: agent_node's default)"),
     ('output', '', "agent_node --output accel|velocity|unicycle (empty: agent_node's default)"),
+    ('steering_point', '', "pilot_node --steering-point plant|poses|odometry (empty: pilot_node's default)"),
+    ('publish_clock', 'true', 'plant_sim publishes /clock (false for all but one formation of a domain)'),
     ('plant_sim', 'true', 'start plant_sim'),
     ('out', '', 'plant_sim --out directory (empty: write nothing)'),
 ]
@@ -117,7 +120,8 @@ def _selection(group):
 
 
 def plan(share_dir, config='', gains='', scenario='sim2', agents='all', agents_per_process='1',
-         namespace='', realtime='false', sensing='', output='', plant_sim='true', out=''):
+         namespace='', realtime='false', sensing='', output='', steering_point='',
+         publish_clock='true', plant_sim='true', out=''):
     """The processes to start, as dicts: package, executable, label, arguments, namespace."""
     config = config or os.path.join(share_dir, 'config', 'paper_case.yaml')
     gains = gains or os.path.join(share_dir, 'config', 'gains_paper.yaml')
@@ -140,13 +144,16 @@ def plan(share_dir, config='', gains='', scenario='sim2', agents='all', agents_p
             'arguments': ['--config', config, '--gains', gains] + sel + mode + agent_extra,
             'namespace': ns,
         })
+    pilot_extra = ['--steering-point', steering_point.strip()] if steering_point.strip() else []
     procs.append({
         'package': 'pilot_node', 'executable': 'pilot_node', 'label': 'pilot',
-        'arguments': ['--config', config, '--scenario', scenario] + mode,
+        'arguments': ['--config', config, '--scenario', scenario] + mode + pilot_extra,
         'namespace': ns,
     })
     if _flag(plant_sim, 'plant_sim'):
         plant_out = ['--out', out] if out.strip() else []
+        if not _flag(publish_clock, 'publish_clock'):
+            plant_out += ['--publish-clock', 'false']
         procs.append({
             'package': 'plant_sim', 'executable': 'plant_sim', 'label': 'plant_sim',
             'arguments': ['--config', config, '--scenario', scenario] + plant_out + mode,

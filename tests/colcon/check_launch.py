@@ -11,8 +11,7 @@ takes its process list from plan(share_dir, ...) and checks that
   - the files it passes (config, gains) exist in the install tree,
   - the agent processes together host exactly the selected agents, each once,
   - a namespace is one the executables take (`-r __ns:=` in their --help),
-  - `sensing`/`output` are passed only when set; while agent_node's --help lacks them, the
-    agent_node of today refuses them (non-zero exit, `unknown option`) instead of ignoring.
+  - `sensing`, `output`, `steering_point` and `publish_clock` are passed only when set.
 and runs generate_launch_description() against recording stand-ins of launch/launch_ros
 (not ROS 2 launch) to check that it starts exactly the processes of plan().
 Exit status 0 when everything holds; 1 with one line per failure.
@@ -26,9 +25,9 @@ import subprocess
 import sys
 
 EXPECTED_ARGS = {'config', 'gains', 'scenario', 'agents', 'agents_per_process', 'namespace',
-                 'realtime', 'sensing', 'output'}
-# options another part of the work adds to agent_node; passed only when set
-PENDING = {'--sensing', '--output'}
+                 'realtime', 'sensing', 'output', 'steering_point', 'publish_clock'}
+# options passed only when their launch argument is set
+OPTIONAL = {'--sensing', '--output', '--steering-point', '--publish-clock'}
 
 failures = []
 
@@ -177,9 +176,11 @@ def main():
         {'agents': '1,3', 'agents_per_process': '2', 'out': '/tmp/formation_out'},
         {'agents': '2..4', 'agents_per_process': '3', 'plant_sim': 'false'},
         {'config': os.path.join(share, 'config', 'formation_3d.yaml'), 'agents_per_process': '4'},
-        {'sensing': 'poses', 'output': 'velocity'},
+        {'sensing': 'poses', 'output': 'velocity', 'steering_point': 'poses', 'plant_sim': 'false',
+         'realtime': 'true'},
+        {'sensing': 'odometry', 'output': 'unicycle', 'namespace': 'team_b',
+         'publish_clock': 'false'},
     ]
-    pending_seen = set()
     for case in cases:
         procs = mod.plan(share, **case)
         label = ' '.join(f'{k}:={v}' for k, v in case.items()) or '(defaults)'
@@ -194,9 +195,6 @@ def main():
                 if not a.startswith('--'):
                     continue
                 if a in opts:
-                    continue
-                if a in PENDING:
-                    pending_seen.add((path, a, args[i + 1]))
                     continue
                 fail(f'[{label}] {p["executable"]} is given {a}, not in its --help')
             for opt in ('--config', '--gains'):
@@ -219,17 +217,13 @@ def main():
         exes = [p['executable'] for p in procs]
         if 'pilot_node' not in exes or ('plant_sim' in exes) != (case.get('plant_sim') != 'false'):
             fail(f'[{label}] processes {exes}')
-        if ('sensing' not in case) and any(o in p['arguments'] for p in procs for o in PENDING):
-            fail(f'[{label}] --sensing/--output passed although not set')
+        for arg, opt in (('sensing', '--sensing'), ('output', '--output'),
+                         ('steering_point', '--steering-point'), ('publish_clock', '--publish-clock')):
+            passed = any(opt in p['arguments'] for p in procs)
+            wanted = arg in case and case[arg] != ('true' if arg == 'publish_clock' else '')
+            if passed != wanted:
+                fail(f'[{label}] {opt} {"passed" if passed else "not passed"} with {arg}={case.get(arg)!r}')
         print(f'ok: [{label}] ' + ', '.join(f'{p["executable"]}({p["label"]})' for p in procs))
-
-    for path, opt, value in sorted(pending_seen):
-        r = subprocess.run([path, opt, value], capture_output=True, text=True, timeout=30)
-        if r.returncode != 0 and 'unknown option' in r.stderr:
-            print(f'note: {os.path.basename(path)} has no {opt} yet: the launch file passes it '
-                  f'only when set, and today it is refused ({r.stderr.strip()})')
-        else:
-            fail(f'{path} {opt} {value}: not in --help, yet not refused (status {r.returncode})')
 
     check_wiring(launch_file, share)
 
