@@ -9,7 +9,7 @@
 //!
 //! Recognised inside `--ros-args`: `-r/--remap [node:]from:=to` (`__ns`, `__node`/`__name`, or
 //! a topic name), `-p/--param name:=value`, `--params-file FILE`, `--log-level [name:=]LEVEL`,
-//! `-e/--enclave X` (accepted, unused: no security), `--enable-/--disable-rosout-logs`,
+//! `-e/--enclave X` (the DDS Security enclave, [`crate::context`]), `--enable-/--disable-rosout-logs`,
 //! `--enable-/--disable-stdout-logs`, `--enable-/--disable-external-lib-logs`,
 //! `--log-file-name X` (accepted, unused). Anything else is an error, as with rcl.
 
@@ -42,6 +42,8 @@ pub struct RosArgs {
     pub rosout_logs: bool,
     /// Whether logging to stderr is on (default on).
     pub stdout_logs: bool,
+    /// `-e/--enclave` (the DDS Security enclave), if given (the last one wins).
+    pub enclave: Option<String>,
     /// Whether `--ros-args` appeared at all.
     pub present: bool,
 }
@@ -149,7 +151,11 @@ impl CommandLine {
                     }
                     out.ros.log_level = Some(level);
                 }
-                "-e" | "--enclave" | "--log-file-name" => {
+                "-e" | "--enclave" => {
+                    out.ros.enclave = Some(need(i, a)?);
+                    i += 1;
+                }
+                "--log-file-name" => {
                     need(i, a)?;
                     i += 1;
                 }
