@@ -14,8 +14,12 @@
 #   launch_scripts/run_formation.sh [--config C] [--gains G] [--scenario S] [--duration T]
 #       [--agents-per-process K] [--out DIR] [--realtime] [--network] [--bin-dir DIR]
 #       [--respawn [--respawn-delay S]] [--namespace /NS] [--no-clock] [--wrap CMD]
-#       [--plant-args "..."] [--pilot-args "..."] [--agent-args "..."]
+#       [--plant-args "..."] [--pilot-args "..."] [--agent-args "..."] [--secure KEYSTORE]
 #
+# --secure KEYSTORE: DDS Security (SROS2), ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce,
+# ROS_SECURITY_KEYSTORE=KEYSTORE, and each process its enclave /formation/<name> (logs' names:
+# plant_sim, pilot, agent_<i> or agents_<a>-<b>): scripts/make_keystore.sh KEYSTORE --agents N
+# --agents-per-process K makes them.
 # --namespace /NS puts every node of the formation in the namespace /NS (`--ros-args -r
 # __ns:=/NS` on each): its topics become /NS/agent_<i>/..., /NS/formation/..., its frames
 # NS/agent_<i>, NS/formation, so several formations share one ROS domain; /clock, /tf,
@@ -56,8 +60,9 @@ MAX_RESPAWNS=20
 NAMESPACE=""
 NO_CLOCK=0
 WRAP=""
+SECURE=""
 
-usage() { sed -n '2,39p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,41p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_formation: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -78,6 +83,7 @@ while [ $# -gt 0 ]; do
         --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
         --pilot-args) PILOT_ARGS="${2?}"; shift 2 ;;
         --agent-args) AGENT_ARGS="${2?}"; shift 2 ;;
+        --secure) SECURE="${2:?--secure needs a keystore directory}"; shift 2 ;;
         -h|--help) usage; exit 0 ;;
         *) die "unknown argument \`$1\` (see --help)" ;;
     esac
@@ -117,6 +123,11 @@ if [ "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" = LOCALHOST ] || [ "${ROS_LOCALHOST_ON
     fi
 fi
 
+if [ -n "$SECURE" ]; then
+    [ -d "$SECURE/enclaves" ] || die "--secure $SECURE: not a keystore (no enclaves/; make one with scripts/make_keystore.sh $SECURE --agents $N --agents-per-process $K)"
+    SECURE="$(cd "$SECURE" && pwd)"
+    export ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce ROS_SECURITY_KEYSTORE="$SECURE"
+fi
 common=(--config "$CONFIG")
 mode=()
 [ "$REALTIME" = 1 ] && mode=(--realtime)
@@ -137,6 +148,7 @@ write_pids() {
 
 start() { # name, command...
     local name="$1"; shift
+    [ -n "$SECURE" ] && set -- env "ROS_SECURITY_ENCLAVE_OVERRIDE=/formation/$name" "$@"
     [ -n "$WRAP" ] && set -- "$WRAP" "$name" "$@"
     CMD[$name]="$(printf '%q ' "$@")"
     "$@" >>"$OUT/logs/$name.log" 2>&1 &
