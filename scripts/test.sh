@@ -47,6 +47,7 @@ for probe in "--far-future-on-grid|realtime lockstep" "--distinct-future-steps 3
   # shellcheck disable=SC2086
   bash tests/fault_inject/run.sh --probe "${probe%%|*}" ${probe#*|}
 done
+echo "== DDS Security (SROS2 keystore): only the pilot steers, nothing readable on the wire, in a private netns" && bash tests/security/run.sh
 echo "== MCAP recording of a DDS run read back by the PyPI mcap readers (independent decoder)"
 bash tests/mcap_check/run.sh
 echo "== colcon workspace: agent_node, pilot_node, plant_sim as ament_cargo packages; install tree and launch file" && bash tests/colcon/run.sh

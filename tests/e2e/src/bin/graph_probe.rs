@@ -5,7 +5,8 @@
 //! (get_parameters, get_parameter_types, describe_parameters), and the answer to setting the
 //! first PARAM to a new string (set_parameters). Prints one JSON object. With
 //! `FORMATION_PROBE_EXPECT=/a,/b` it stops collecting as soon as those nodes (and loggers of
-//! their base names) were all seen. The e2e tests run it inside the private network namespace
+//! their base names) were all seen; `FORMATION_PROBE_CALL_TIMEOUT=S` bounds each service wait
+//! and call (default 10 s). The e2e tests run it inside the private network namespace
 //! only (it opens DDS with the environment's discovery settings).
 
 use std::cell::RefCell;
@@ -63,7 +64,13 @@ async fn call<Req: Message + 'static, Resp: Message + 'static>(
     node: &Node,
     request: Req,
 ) -> Option<Resp> {
-    let timeout = Duration::from_secs(10);
+    // FORMATION_PROBE_CALL_TIMEOUT (s, default 10): shorter for probes that expect no answer
+    let timeout = Duration::from_secs_f64(
+        std::env::var("FORMATION_PROBE_CALL_TIMEOUT")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(10.0),
+    );
     let _ = tokio::time::timeout(timeout, client.wait_for_service(node)).await;
     tokio::time::timeout(timeout, client.async_call_service(request))
         .await
