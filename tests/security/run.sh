@@ -20,7 +20,10 @@
 #       without publish on rt/formation/steering) cannot create its steering writer: it exits 1
 #       saying so;
 #  4. the environment: Enforce with no keystore, a missing enclave or a corrupt permissions
-#     file refuses to start, naming the variable and the file.
+#     file refuses to start, naming the variable and the file;
+#  5. Cyclone DDS: the PyPI wheel (target/venv-cyclone, made by tests/cyclone_interop/run.sh)
+#     has no DDS Security plugins: a plain participant works, a secured one is refused
+#     (cyclone_probe.py). Not run when the venv is missing (said so, not counted).
 #
 #   tests/security/run.sh        builds the nodes and graph_probe, runs everything; outputs in
 #                                target/security/; exit status is the verdict
@@ -193,5 +196,19 @@ refuse "Enforce with a corrupt permissions file" "$KS/enclaves/corrupt" \
     "${sec[@]}" ROS_SECURITY_KEYSTORE="$KS" ROS_SECURITY_ENCLAVE_OVERRIDE=/corrupt
 refuse "ROS_SECURITY_ENABLE with a value rcl would read as false" "ROS_SECURITY_ENABLE=\`1\`" \
     ROS_SECURITY_ENABLE=1
+
+# ---- 5: Cyclone DDS (the PyPI wheel of tests/cyclone_interop) and DDS Security ------------------
+# the wheel ships libddsc without the security plugins (libdds_security_auth/ac/crypto), so no
+# Cyclone participant can join the secured domain and the interop check runs plain only; this
+# asserts that fact (README), so a wheel with the plugins fails here and asks for a secured check
+VENV="${CYCLONE_VENV:-$ROOT/target/venv-cyclone}"
+if [ -x "$VENV/bin/python" ]; then
+    "$VENV/bin/python" "$HERE/cyclone_probe.py" "$KS/enclaves/viewer" >"$OUT/cyclone_probe.txt" 2>&1 || true
+    sed 's/^/  /' "$OUT/cyclone_probe.txt"
+    check "Cyclone wheel: a plain participant works (control), a secured one is refused (no security plugins)" \
+        "grep -q 'plain participant ok' '$OUT/cyclone_probe.txt' && grep -q 'secured participant refused' '$OUT/cyclone_probe.txt'"
+else
+    echo "security: NOT RUN (not counted): the Cyclone wheel probe (no $VENV; tests/cyclone_interop/run.sh makes it)"
+fi
 
 if [ $fail = 0 ]; then echo "security: all checks passed"; else echo "security: FAILED"; exit 1; fi
