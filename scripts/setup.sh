@@ -3,13 +3,14 @@
 # BLAS/LAPACK for Clarabel's SDP cones, iproute2 for the private network namespaces of the DDS
 # tests, nftables for the packet-loss tests (a rule in the namespace drops DDS datagrams),
 # libssl-dev and pkg-config for DDS Security (RustDDS's `security` feature links OpenSSL),
-# openssl for scripts/make_keystore.sh, tcpdump for the capture of tests/security.
+# openssl for scripts/make_keystore.sh, tcpdump and zstd (the MCAP's chunks) for the capture
+# check of tests/security.
 # Idempotent and quiet when everything is there.
 set -euo pipefail
 
 need=()
 for pkg in libopenblas-dev libgfortran-12-dev iproute2 util-linux nftables libssl-dev pkg-config \
-    openssl tcpdump; do
+    openssl tcpdump zstd; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then

@@ -3,7 +3,7 @@
 
     check_capture.py MCAP PCAP present|absent TOPIC...
 
-MCAP is the run's recording (plant_sim's run.mcap: the ROS 2 CDR bytes of every message it
+MCAP is the run's recording (plant_sim's run.mcap, chunks stored or zstd-compressed: the ROS 2 CDR bytes of every message it
 published and received, the same bytes as the serialized payload of the DDS DATA submessage),
 PCAP the tcpdump capture of the run's datagrams (lo of the private namespace). For each TOPIC,
 up to 300 recorded messages (spread over the run) are searched for, whole, in the capture's bytes.
@@ -14,7 +14,19 @@ Both: the capture holds RTPS datagrams (at least 1000), so an empty capture cann
 Prints one line per topic: found / searched. Exit status 0 when the expectation holds.
 """
 import struct
+import subprocess
 import sys
+
+
+def decompress(comp, blob, size):
+    """A chunk's records: stored as is, or zstd (the `zstd` command; scripts/setup.sh)."""
+    if comp == "":
+        return blob
+    if comp == "zstd":
+        out = subprocess.run(["zstd", "-dc"], input=blob, capture_output=True, check=True).stdout
+        assert len(out) == size, f"zstd chunk: {len(out)} bytes, expected {size}"
+        return out
+    raise AssertionError(f"chunk compression {comp!r} not supported")
 
 
 def mcap_messages(path):
@@ -42,11 +54,12 @@ def mcap_messages(path):
                 cid = struct.unpack_from("<H", b, body)[0]
                 out.append((cid, b[body + 22:body + ln]))
             elif op == 0x06:  # Chunk
+                size = struct.unpack_from("<Q", b, body + 16)[0]
                 p = body + 24 + 4
                 comp, p = string(b, p)
                 rl = struct.unpack_from("<Q", b, p)[0]
-                assert comp == "", f"compressed chunk ({comp}) not supported"
-                records(b, p + 8, p + 8 + rl)
+                inner = decompress(comp, b[p + 8:p + 8 + rl], size)
+                records(inner, 0, len(inner))
             o = body + ln
 
     records(data, 8, len(data) - 8)
