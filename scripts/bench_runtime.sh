@@ -15,7 +15,11 @@
 #     DDS datagrams (UDP 7400-7700) at random. Lockstep N=4 steps/s at 0, 5 and 20 % (sim1,
 #     --steps-loss steps; the repeats interleave the three), and real time N=4 (sim1,
 #     --rt-seconds) at 0, 5 and 20 %: RMS over the run of the formation error
-#     max_ij |e_ij| (trajectory.csv), and RMS of its difference from the clean run's.
+#     max_ij |e_ij| (trajectory.csv), and RMS of its difference from the clean run's;
+#   * DDS Security's cost (`sec`): the raw round trip (lockstep command QoS) and lockstep N=4
+#     steps/s (sim1, --steps4 steps, one process per agent), plain and secured (SROS2 keystore
+#     made by scripts/make_keystore.sh in OUT/keystore, each process its enclave, Enforce), the
+#     repeats interleaving the two.
 #
 # Protocol of one formation run: the agent processes start first; the pilot and the plant join
 # when every agent node exists plus --settle seconds (default 1); plant_sim's steps/s counts
@@ -24,7 +28,7 @@
 #
 #   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
 #                            [--samples N] [--settle S] [--steps-loss S] [--out DIR]
-#                            [--only rtt|lock4|lock50|lock50np|rt|lossy]...
+#                            [--only rtt|lock4|lock50|lock50np|rt|lossy|sec]...
 #
 # lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
 # node's spinner 6 service readers and a /clock reader, and RustDDS matches every received
@@ -59,7 +63,7 @@ while [ $# -gt 0 ]; do
         --out) OUT="${2:?}"; shift 2 ;;
         --only) ONLY+=("${2:?}"); shift 2 ;;
         --steps-loss) STEPSLOSS="${2:?}"; shift 2 ;;
-        -h|--help) sed -n '2,36p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,40p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument \`$1\`" ;;
     esac
 done
@@ -87,6 +91,17 @@ agents_cpu_ns() { local t=0 p; for p in "$@"; do t=$((t + $(cpu_ns "$p"))); done
 key() { awk -v k="$1" '$1==k{print $2}' "$2"; }
 json() { grep -o "\"$1\": *[-0-9.e+]*" "$2" | head -1 | sed 's/.*: *//'; }
 
+# DDS Security of the nodes of run_formation and of bench_probe (`sec`): with SECURE_KS set,
+# sec_env ENCLAVE sets SENV to the command prefix that secures a node with that enclave
+SECURE_KS=""
+SENV=()
+sec_env() {
+    SENV=()
+    if [ -n "$SECURE_KS" ]; then
+        SENV=(env ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce "ROS_SECURITY_KEYSTORE=$SECURE_KS" "ROS_SECURITY_ENCLAVE_OVERRIDE=$1")
+    fi
+}
+
 PIDS=()
 stop_all() {
     local p
@@ -112,7 +127,8 @@ run_formation() { # ... [agent args]
     local agents=() a=1 b
     while [ $a -le "$n" ]; do
         b=$((a + k - 1)); [ $b -gt "$n" ] && b=$n
-        "$BIN/agent_node" --config "$config" --gains "$gains" --agents "$a..$b" "${mode[@]}" $extra >"$dir/logs/agents_$a-$b.log" 2>&1 &
+        if [ $a -eq $b ]; then sec_env "/formation/agent_$a"; else sec_env "/formation/agents_$a-$b"; fi
+        "${SENV[@]}" "$BIN/agent_node" --config "$config" --gains "$gains" --agents "$a..$b" "${mode[@]}" $extra >"$dir/logs/agents_$a-$b.log" 2>&1 &
         agents+=($!); PIDS+=($!)
         a=$((b + 1))
     done
@@ -126,7 +142,8 @@ run_formation() { # ... [agent args]
         sleep 0.05
     done
     sleep "$SETTLE"
-    "$BIN/pilot_node" --config "$config" --scenario "$scenario" "${mode[@]}" >"$dir/logs/pilot.log" 2>&1 &
+    sec_env /formation/pilot
+    "${SENV[@]}" "$BIN/pilot_node" --config "$config" --scenario "$scenario" "${mode[@]}" >"$dir/logs/pilot.log" 2>&1 &
     PIDS+=($!)
     local probe=""
     if [ "$rt" = 1 ]; then
@@ -135,7 +152,8 @@ run_formation() { # ... [agent args]
     fi
     local duration
     duration=$(awk -v s="$steps" -v dt="$dt" 'BEGIN{printf "%.6f", s*dt}')
-    "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" ${BENCH_PLANT_ARGS:-} >"$dir/logs/plant_sim.log" 2>&1 &
+    sec_env /formation/plant_sim
+    "${SENV[@]}" "$BIN/plant_sim" --config "$config" --scenario "$scenario" --duration "$duration" --out "$dir" "${mode[@]}" ${BENCH_PLANT_ARGS:-} >"$dir/logs/plant_sim.log" 2>&1 &
     local plant=$!
     PIDS+=($plant)
     # CPU of the agent processes in the stepping phase only (not start-up and discovery): from
@@ -344,6 +362,45 @@ if want lossy; then
             rng="$rng, $(range <"$OUT/rtloss$l.drms")"
         fi
         row "$label" "-" "$val" "$rng"
+    done
+fi
+
+if want sec; then
+    rm -rf "$OUT/keystore"
+    c_pub="ros_discovery_info,rt/rosout,rt/parameter_events"
+    c_sub="ros_discovery_info,rt/parameter_events,rt/clock"
+    bash scripts/make_keystore.sh "$OUT/keystore" --agents 4 --agents-per-process 1 \
+        --enclave /bench/ping "$c_pub,rt/bench/ping" "$c_sub,rt/bench/pong" \
+        --enclave /bench/pong "$c_pub,rt/bench/pong" "$c_sub,rt/bench/ping" 2>/dev/null \
+        || die "scripts/make_keystore.sh failed"
+    for v in plain secured; do : >"$OUT/sec_rtt_$v.p50"; : >"$OUT/sec_rtt_$v.p99"; : >"$OUT/sec_lock4_$v.sps"; done
+    for r in $(seq "$REPEATS"); do
+        for v in plain secured; do
+            SECURE_KS=""; [ $v = secured ] && SECURE_KS="$OUT/keystore"
+            sec_env /bench/pong
+            "${SENV[@]}" "$BIN/bench_probe" pong lockstep 2>/dev/null &
+            PIDS+=($!)
+            sec_env /bench/ping
+            "${SENV[@]}" "$BIN/bench_probe" ping lockstep "$SAMPLES" >"$OUT/sec_rtt_$v.$r" 2>&1
+            stop_all
+            key rtt_p50_us "$OUT/sec_rtt_$v.$r" >>"$OUT/sec_rtt_$v.p50"
+            key rtt_p99_us "$OUT/sec_rtt_$v.$r" >>"$OUT/sec_rtt_$v.p99"
+            if run_formation config/paper_case.yaml config/gains_paper.yaml sim1 "$STEPS4" 1 0 "$OUT/sec_lock4_$v.$r"; then
+                json steps_per_second "$OUT/sec_lock4_$v.$r/summary.json" >>"$OUT/sec_lock4_$v.sps"
+            fi
+            echo "sec $v run $r: rtt p50 $(key rtt_p50_us "$OUT/sec_rtt_$v.$r") us, p99 $(key rtt_p99_us "$OUT/sec_rtt_$v.$r") us; lockstep N=4 $(tail -n1 "$OUT/sec_lock4_$v.sps") steps/s" >&2
+        done
+    done
+    SECURE_KS=""
+    for v in plain secured; do
+        row "raw DDS round trip, lockstep command QoS, $v (2 processes, $SAMPLES samples)" "-" \
+            "p50 $(median <"$OUT/sec_rtt_$v.p50") us, p99 $(median <"$OUT/sec_rtt_$v.p99") us" \
+            "p50 $(range <"$OUT/sec_rtt_$v.p50"), p99 $(range <"$OUT/sec_rtt_$v.p99")"
+    done
+    for v in plain secured; do
+        m=$(median <"$OUT/sec_lock4_$v.sps")
+        row "lockstep N=4 (sim1, $STEPS4 steps, 1 process per agent), $v: steps/s" "-" \
+            "$(printf '%.0f' "$m" 2>/dev/null || echo "$m")" "$(range <"$OUT/sec_lock4_$v.sps" | awk -F- '{printf "%.0f-%.0f", $1, $2}')"
     done
 fi
 
