@@ -13,13 +13,14 @@
 # The verdicts are check_results.py's. Everything runs in a private network namespace
 # (tests/e2e/run.sh --netns: root, `unshare -n`, only lo, multicast on it), Cyclone bound to lo.
 #
-#   tests/cyclone_interop/run.sh     creates target/venv-cyclone (pip: cyclonedds==$PIN) when
+#   tests/cyclone_interop/run.sh     creates target/venv-cyclone (pip: cyclonedds, venv.sh) when
 #                                    missing, builds the nodes, runs both checks; outputs and
 #                                    logs in target/cyclone-interop/; exit status is the verdict
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 HERE="$ROOT/tests/cyclone_interop"
-PIN=11.0.1 # the release pip installs on CPython 3.11 (manylinux wheel, libddsc bundled)
+# shellcheck source=tests/cyclone_interop/venv.sh
+source "$HERE/venv.sh" # cyclone_venv, CYCLONEDDS_PIN
 VENV="${CYCLONE_VENV:-$ROOT/target/venv-cyclone}"
 OUT="$ROOT/target/cyclone-interop"
 CONFIG="$ROOT/config/paper_case.yaml"
@@ -29,23 +30,7 @@ STEER_SECONDS=12 # simulated length of check 2 (dominant formation pole -0.62 1/
 die() { echo "cyclone_interop: $*" >&2; echo "cyclone_interop: 0 passed, 1 failed"; exit 1; }
 
 if [ "${1:-}" != --inside ]; then
-    # python3 with venv (Debian splits ensurepip into python3-venv)
-    if ! command -v python3 >/dev/null || ! python3 -c 'import ensurepip, venv' 2>/dev/null; then
-        echo "cyclone_interop: installing python3 python3-venv" >&2
-        if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
-        $SUDO apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3 python3-venv >/dev/null
-    fi
-    if [ ! -x "$VENV/bin/python" ]; then
-        echo "cyclone_interop: creating venv $VENV" >&2
-        python3 -m venv "$VENV" || die "python3 -m venv $VENV failed"
-    fi
-    have="$("$VENV/bin/python" -c 'import importlib.metadata as m; print(m.version("cyclonedds"))' 2>/dev/null || true)"
-    if [ "$have" != "$PIN" ]; then
-        echo "cyclone_interop: installing cyclonedds==$PIN (wheel with libddsc) into $VENV" >&2
-        "$VENV/bin/python" -m pip install -q --disable-pip-version-check --only-binary=:all: \
-            "cyclonedds==$PIN" || die "pip install cyclonedds==$PIN failed"
-    fi
+    cyclone_venv "$VENV" || die "setting up the venv $VENV failed"
     if [ -z "${FORMATION_BIN_DIR:-}" ]; then
         (cd "$ROOT" && OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim) \
             || die "building the nodes failed"
