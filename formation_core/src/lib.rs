@@ -38,6 +38,7 @@ pub mod plant;
 pub mod poles;
 pub mod sampled;
 pub mod sim;
+pub mod steering_point;
 pub mod vstruct;
 pub mod zhang_chen;
 

@@ -139,6 +139,20 @@ reasons! {
     ViewerWriteSkipped => "viewer_writes_without_subscriber", Info;
     /// Test hook: a NaN sample published on purpose.
     InjectedNan => "injected_nan", Info;
+    // ---- agents' poses and odometry (pilot_node --steering-point poses | odometry) ----
+    /// An `agent_<i>/pose` or `agent_<i>/odom` sample that could not be decoded.
+    AgentPoseUnreadable => "dropped_agent_pose_unreadable", Warn;
+    /// An agent's pose or odometry in a frame other than the world frame.
+    AgentPoseWrongFrame => "dropped_agent_pose_wrong_frame", Warn;
+    /// An agent's pose or odometry with NaN/inf (or a non-unit orientation).
+    AgentPoseInvalid => "dropped_agent_pose_invalid", Warn;
+    /// An agent's pose or odometry stamped no later than the one held.
+    AgentPoseLate => "late_agent_pose", Warn;
+    /// An agent whose newest pose arrived more than `sensor_timeout` ago (counted once per
+    /// silence): the steering point is held.
+    AgentPoseTimeout => "agent_pose_timeout", Warn;
+    /// A silent agent's pose that arrived again (counted once per return).
+    AgentPoseRecovered => "agent_pose_recovered", Info;
 }
 
 impl fmt::Display for Reason {

@@ -9,10 +9,14 @@
 //! * [`agent::AgentMachine`]: one agent's controller loop (agent_node);
 //! * [`plant::PlantMachine`]: the plant, the sensors' timing and the commands' bookkeeping
 //!   (plant_sim);
-//! * [`pilot::PilotMachine`]: the pilot's answers to the steering point (pilot_node).
+//! * [`pilot::PilotMachine`]: the pilot's answers to the steering point (pilot_node);
+//! * [`pilot_timer::TimedPilotMachine`]: the pilot on its own timer, the steering point
+//!   measured on the robots' poses or odometry (pilot_node `--steering-point poses |
+//!   odometry`).
 
 pub mod agent;
 pub mod pilot;
+pub mod pilot_timer;
 pub mod plant;
 
 use crate::reason::Reason;
