@@ -144,7 +144,10 @@ def main():
         st = stamps[k]
         d = [(b - a) / 1e9 for a, b in zip(st, st[1:])]
         spacing.append({"min": min(d), "max": max(d), "mean": sum(d) / len(d),
-                        "nonincreasing": sum(1 for x in d if x <= 0)})
+                        "count": len(d),
+                        "nonincreasing": sum(1 for x in d if x <= 0),
+                        "not_one_period": sum(1 for x in d if abs(x - 0.01) > 1e-6),
+                        "off_grid": sum(1 for x in d if abs(x / 0.01 - round(x / 0.01)) > 1e-4)})
         rates.append((len(st) - 1) / ((st[-1] - st[0]) / 1e9))
     out = {
         "kinematics": args.kinematics, "robots": n, "drive_s": t_stop - t_drive,

@@ -35,6 +35,10 @@ Start: the positions of the formation YAML's scenario (`--scenario`, default sim
 
 Outputs: `--csv` one row per tick (wall time, monotonic time, x_i, y_i, yaw_i of every robot,
 and vx_i, vy_i in the world frame); `--summary` a JSON of the timing and command statistics.
+With `--observe-steering` it also reads `<ns>/formation/steering` (the pilot's broadcast) and
+adds the yaw of the newest q^F and whether one has arrived to each row (`formation_yaw`,
+`steering_seen`), so that a verdict can compare the robots with the shape R(q^F) d_i the
+agents were asked to hold; the robots themselves never use it.
 Stops after `--duration` s, one second after the file `--stop` appears, or on SIGTERM/SIGINT.
 """
 
@@ -57,8 +61,8 @@ from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 
 from ros_dds import (  # noqa: E402
-    ROBOT_COMMAND, ROBOT_INPUT, Header, Point, Pose, PoseStamped, Quaternion, Time, Twist,
-    TwistStamped,
+    REALTIME_COMMAND, ROBOT_COMMAND, ROBOT_INPUT, Header, Point, Pose, PoseStamped, Quaternion,
+    SteeringCommand, Time, Twist, TwistStamped,
 )
 
 WORLD = "world"
@@ -185,6 +189,8 @@ def main():
                     help="stop when the last command is older than this, s")
     ap.add_argument("--cmd-stamped", action="store_true",
                     help="commands are geometry_msgs/msg/TwistStamped")
+    ap.add_argument("--observe-steering", action="store_true",
+                    help="record the yaw of the pilot's q^F in the CSV (never used by the robots)")
     ap.add_argument("--csv", help="trajectory, one row per tick")
     ap.add_argument("--summary", help="JSON of timing and command statistics")
     ap.add_argument("--ready", help="file to create once the DDS entities exist")
@@ -221,6 +227,14 @@ def main():
         r = DataReader(dp, ct, qos=ROBOT_COMMAND)
         readers.append((r, ReadCondition(r, SampleState.Any | ViewState.Any | InstanceState.Any)))
 
+    steering = None
+    formation_yaw, steering_seen = float("nan"), 0
+    if args.observe_steering:
+        ns = args.namespace.strip("/")
+        st = Topic(dp, f"rt/{ns + '/' if ns else ''}formation/steering", SteeringCommand,
+                   qos=REALTIME_COMMAND)
+        steering = DataReader(dp, st, qos=REALTIME_COMMAND)
+
     stop_now = []
     signal.signal(signal.SIGTERM, lambda *_: stop_now.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop_now.append(1))
@@ -229,6 +243,8 @@ def main():
         cols = ["wall_time", "mono_time"]
         for i in range(1, n + 1):
             cols += [f"x_{i}", f"y_{i}", f"yaw_{i}", f"vx_{i}", f"vy_{i}"]
+        if steering is not None:
+            cols += ["formation_yaw", "steering_seen"]
         csv.write(",".join(cols) + "\n")
     if args.ready:
         with open(args.ready, "w") as f:
@@ -273,6 +289,15 @@ def main():
                     continue
                 cmds[k] += 1
                 robots[k].command(tw, now)
+        if steering is not None:
+            for m in steering.take(N=64):
+                info = getattr(m, "sample_info", None)
+                if info is not None and not info.valid_data:
+                    continue
+                q = m.orientation
+                formation_yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y),
+                                           1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+                steering_seen = 1
         for _ in range(due - done):
             for k, rb in enumerate(robots):
                 if rb.step(period, now, args.cmd_timeout):
@@ -289,6 +314,8 @@ def main():
             for rb in robots:
                 vx, vy = rb.world_velocity()
                 row += [f"{rb.x:.6f}", f"{rb.y:.6f}", f"{rb.yaw:.6f}", f"{vx:.6f}", f"{vy:.6f}"]
+            if steering is not None:
+                row += [f"{formation_yaw:.6f}", str(steering_seen)]
             csv.write(",".join(row) + "\n")
         if args.duration and done * period >= args.duration:
             break
