@@ -12,12 +12,15 @@
 //! * [`pilot::PilotMachine`]: the pilot's answers to the steering point (pilot_node);
 //! * [`pilot_timer::TimedPilotMachine`]: the pilot on its own timer, the steering point
 //!   measured on the robots' poses or odometry (pilot_node `--steering-point poses |
-//!   odometry`).
+//!   odometry`);
+//! * [`robot::RobotAgentMachine`]: one agent on real robots, poses in, velocity commands out
+//!   (agent_node `--sensing poses | odometry`).
 
 pub mod agent;
 pub mod pilot;
 pub mod pilot_timer;
 pub mod plant;
+pub mod robot;
 
 use crate::reason::Reason;
 
