@@ -4,13 +4,14 @@
 //!
 //! Where the velocities come from:
 //! * **poses** (`geometry_msgs/msg/PoseStamped`): differentiated, `v_i = (p_i(t_1) - p_i(t_0))
-//!   / (t_1 - t_0)` over the robot's own stamps of two consecutive poses ([`difference`]);
+//!   / (t_1 - t_0)` over the robot's own stamps of two consecutive poses
+//!   ([`crate::robot::PoseDifference`]);
 //! * **odometry** (`nav_msgs/msg/Odometry`): the twist, which ROS gives in the body frame
 //!   (`child_frame_id`), rotated into the world frame by the pose's orientation
 //!   ([`body_to_world`]).
 //!
-//! Quaternions are scalar-last `(x, y, z, w)` ([`Quat`]); the yaw of a planar robot is the
-//! rotation about z ([`yaw`]).
+//! Quaternions are scalar-last `(x, y, z, w)` ([`Quat`]); yaw, look-ahead points and planar
+//! frames are [`crate::robot`]'s.
 
 use nalgebra::Vector3;
 
@@ -41,28 +42,10 @@ pub fn weighted_sum(gamma: &[f64], xs: &[Vector3<f64>]) -> Result<Vector3<f64>> 
     Ok(s)
 }
 
-/// The velocity between two positions stamped `t0` and `t1` (s): `(p1 - p0) / (t1 - t0)`;
-/// `None` unless `t1 > t0` and everything is finite.
-pub fn difference(p0: &Vector3<f64>, t0: f64, p1: &Vector3<f64>, t1: f64) -> Option<Vector3<f64>> {
-    let h = t1 - t0;
-    if !(h.is_finite() && h > 0.0) {
-        return None;
-    }
-    let v = (p1 - p0) / h;
-    v.iter().all(|x| x.is_finite()).then_some(v)
-}
-
 /// A body-frame vector (a twist's linear part, expressed in `child_frame_id`) in the world
 /// frame: `R(q) v`, `q` the body's orientation in the world (normalised first).
 pub fn body_to_world(q: &Quat, v: &Vector3<f64>) -> Vector3<f64> {
     q.rotation() * v
-}
-
-/// The yaw (rotation about z, rad, in (-pi, pi]) of the orientation `q`: the ZYX Euler angle,
-/// `atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))`.
-pub fn yaw(q: &Quat) -> f64 {
-    let q = q.normalized();
-    (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 }
 
 #[cfg(test)]
@@ -88,17 +71,6 @@ mod tests {
     }
 
     #[test]
-    fn difference_needs_increasing_stamps() {
-        let p0 = Vector3::new(1.0, 2.0, 0.0);
-        let p1 = Vector3::new(1.02, 1.99, 0.0);
-        let v = difference(&p0, 10.0, &p1, 10.01).unwrap();
-        assert!((v - Vector3::new(2.0, -1.0, 0.0)).norm() < 1e-9, "{v}");
-        assert!(difference(&p0, 10.0, &p1, 10.0).is_none());
-        assert!(difference(&p0, 10.0, &p1, 9.0).is_none());
-        assert!(difference(&p0, f64::NAN, &p1, 9.0).is_none());
-    }
-
-    #[test]
     fn body_velocities_turn_with_the_yaw() {
         // facing +y (yaw 90 deg): forward in the body is +y in the world
         let q = Quat::from_axis_angle(&Vector3::z(), std::f64::consts::FRAC_PI_2);
@@ -115,17 +87,5 @@ mod tests {
             w: 2.0 * q.w,
         };
         assert!((body_to_world(&q2, &Vector3::x()) - Vector3::y()).norm() < 1e-15);
-    }
-
-    #[test]
-    fn yaw_of_rotations_about_z() {
-        for a in [-3.0, -1.2, 0.0, 0.4, std::f64::consts::FRAC_PI_2, 3.1] {
-            let q = Quat::from_axis_angle(&Vector3::z(), a);
-            assert!((yaw(&q) - a).abs() < 1e-12, "{a}");
-        }
-        // a roll under the yaw (R = Rz(0.7) Rx(0.3), ZYX) does not leak into it
-        let q = Quat::from_axis_angle(&Vector3::z(), 0.7)
-            .mul(&Quat::from_axis_angle(&Vector3::x(), 0.3));
-        assert!((yaw(&q) - 0.7).abs() < 1e-12, "{}", yaw(&q));
     }
 }

@@ -84,6 +84,9 @@ formation_ros::typed_settings! {
         /// poses/odometry: an agent whose newest sample arrived longer ago (s) is silent and
         /// the steering point is held; 0: 5 sample periods
         sensor_timeout: f64 = "0",
+        /// poses/odometry: steer the points this far (m) ahead of each pose along its heading;
+        /// give agent_node's --lookahead with --output unicycle (those points are in the shape)
+        lookahead: f64 = "0",
         /// lockstep: steering points quiet this long (s) before joining at the newest one
         join_quiet: f64 = "0.02",
         /// publish /diagnostics once per second of wall time
@@ -229,6 +232,12 @@ async fn run() -> Result<()> {
                     "inject_nan_at is a hook of --steering-point plant only".to_string(),
                 ));
             }
+            if !(s.lookahead.is_finite() && s.lookahead >= 0.0) {
+                return Err(Error::usage(format!(
+                    "lookahead must be >= 0 m, got {}",
+                    s.lookahead
+                )));
+            }
             if s.world_frame.is_empty() {
                 return Err(Error::usage("world_frame must not be empty".to_string()));
             }
@@ -236,6 +245,7 @@ async fn run() -> Result<()> {
                 gamma: formation.graph.gamma()?.iter().copied().collect(),
                 world_frame: s.world_frame.clone(),
                 sensor_timeout: settings::timeout_or_periods(&resolved, "sensor_timeout", dt)?,
+                lookahead: s.lookahead,
             };
             let wall_at_zero = wall_ns()? - (now() * 1e9).round() as i64;
             Machine::Timed(TimedPilotMachine::new(

@@ -32,11 +32,13 @@ SIM1_SECONDS=21   # robot_sim's run from sim1's start
 SIM1_AT=20        # s: the formation error is checked here ...
 SIM1_TOL=0.05     # m: ... against the issue's 5 cm
 ROTATE_SECONDS=10 # the turn takes 4 s; the rest is its settling
-ROTATE_TOL=0.05   # m: peak formation error during and after the turn
-OFFSET="1.0,-0.5" # m: where sim2's in-formation start is moved to
-OFFSET_SECONDS=20
-OFFSET_AT=20      # s
-OFFSET_TOL=0.02   # m: |p^s| at OFFSET_AT (README.md: why)
+ROTATE_TOL=0.15   # m: peak formation error during and after the turn (README.md: why)
+ROTATE_END_TOL=0.05 # m: in the turned shape at the end
+OFFSET="0.4,-0.3" # m: where sim2's in-formation start is moved to (0.5 m)
+OFFSET_SECONDS=30
+OFFSET_AT=30      # s
+OFFSET_TOL=0.03   # m: |p^s| at OFFSET_AT (README.md: why)
+LOOKAHEAD=0.2     # m: agent_node --output unicycle's look-ahead point (the one in the shape)
 NEEDED_CHECKS=8   # verdict files expected: 2 drive + 3 runs x 2 kinematics
 die() { echo "foreign_robot: $*" >&2; echo "foreign_robot: 0 passed, 1 failed"; exit 1; }
 
@@ -105,12 +107,14 @@ run_loop() {
     shift 7
     local D="$OUT/$name"
     mkdir -p "$D"
+    local l=0
+    [ "$output" = unicycle ] && l=$LOOKAHEAD
     "$BIN/agent_node" --config "$CONFIG" --gains "$GAINS" --agents 1..4 --sensing poses \
-        --output "$output" >"$D/agents.log" 2>&1 &
+        --output "$output" --lookahead "$LOOKAHEAD" >"$D/agents.log" 2>&1 &
     local AG=$!
     PIDS+=("$AG")
     "$BIN/pilot_node" --config "$CONFIG" --scenario "$pscen" --steering-point poses \
-        >"$D/pilot.log" 2>&1 &
+        --lookahead "$l" >"$D/pilot.log" 2>&1 &
     local PI=$!
     PIDS+=("$PI")
     "$PY" "$HERE/robot_sim.py" --config "$CONFIG" --scenario "$rscen" --offset "$offset" \
@@ -121,7 +125,8 @@ run_loop() {
     wait "$AG" || { tail -n 5 "$D/agents.log" >&2; echo "foreign_robot: $name: agent_node failed" >&2; status=1; }
     wait "$PI" || { tail -n 5 "$D/pilot.log" >&2; echo "foreign_robot: $name: pilot_node failed" >&2; status=1; }
     echo "$name:"
-    "$PY" "$HERE/verdict.py" formation "$D" --config "$CONFIG" --duration "$secs" "$@" || status=1
+    "$PY" "$HERE/verdict.py" formation "$D" --config "$CONFIG" --duration "$secs" \
+        --lookahead "$l" "$@" || status=1
 }
 
 for pair in holonomic:velocity unicycle:unicycle; do
@@ -129,7 +134,7 @@ for pair in holonomic:velocity unicycle:unicycle; do
     run_loop "sim1_$output" "$kin" "$output" sim1 0,0 sim1 "$SIM1_SECONDS" \
         --kind sim1 --at "$SIM1_AT" --tol "$SIM1_TOL"
     run_loop "rotate_$output" "$kin" "$output" rotate 0,0 rotate "$ROTATE_SECONDS" \
-        --kind rotate --tol "$ROTATE_TOL" --skip 0
+        --kind rotate --tol "$ROTATE_TOL" --final-tol "$ROTATE_END_TOL" --skip 0
     run_loop "offset_$output" "$kin" "$output" sim2 "$OFFSET" sim2 "$OFFSET_SECONDS" \
         --kind offset --offset "$OFFSET" --at "$OFFSET_AT" --tol "$OFFSET_TOL"
 done

@@ -7,6 +7,8 @@
 Formation error, as the project defines it (formation_core::sim::formation_errors): at each
 row, max over the sensing graph's edges (i, j) of |(p_i - p_j) - R(q^F)(d_i - d_j)|, with
 q^F the newest steering broadcast the robots' process had seen (identity before the first).
+p_i is the robot's pose, or with `--lookahead l` (unicycles) its look-ahead point
+p_i + l (cos yaw_i, sin yaw_i), the point agent_node --output unicycle places in the shape.
 Time is robot_sim's monotonic time since its start, so discovery and start-up count against
 the run.
 
@@ -105,6 +107,15 @@ def rows(path):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
+def points(data, n, lookahead):
+    """Rewrites x_i, y_i as the controlled points (the look-ahead points of unicycles)."""
+    for r in data:
+        for i in range(1, n + 1):
+            r[f"x_{i}"] += lookahead * math.cos(r[f"yaw_{i}"])
+            r[f"y_{i}"] += lookahead * math.sin(r[f"yaw_{i}"])
+    return data
+
+
 def error_of(r, n, shape, edges):
     yaw = r.get("formation_yaw", 0.0)
     if not math.isfinite(yaw) or not r.get("steering_seen", 0.0):
@@ -124,7 +135,9 @@ def closed_loop(args):
     w, shape, edges = formation(args.config)
     n = len(shape)
     gamma = gamma_of(w)
-    data = rows(f"{args.dir}/robots.csv")
+    raw = rows(f"{args.dir}/robots.csv")
+    first_pose = dict(raw[0])
+    data = points(raw, n, args.lookahead)
     summary = json.load(open(f"{args.dir}/robots.json"))
     if not data:
         v.check(False, "robot_sim wrote no trajectory")
@@ -178,14 +191,15 @@ def closed_loop(args):
     elif args.kind == "offset":
         ox, oy = (float(x) for x in args.offset.split(","))
         p0, p1 = ps(data[0]), ps(data[-1])
-        d0, d1 = math.hypot(*p0), math.hypot(*p1)
+        d0, d1 = math.hypot(*ps(first_pose)), math.hypot(*p1)
         k = at(args.at)
         dk = math.hypot(*ps(data[k]))
         v.figures.update(steering_point_start=p0, steering_point_end=p1,
                          distance_start_m=d0, distance_end_m=d1, distance_at_m=dk, at_s=t[k],
                          error_end_m=err[-1])
         v.check(abs(d0 - math.hypot(ox, oy)) < 0.01,
-                f"the formation starts offset: p^s = ({p0[0]:.3f}, {p0[1]:.3f}) m")
+                f"the formation starts offset: the robots' centroid {d0:.3f} m from (0, 0) "
+                f"(controlled points: p^s = ({p0[0]:.3f}, {p0[1]:.3f}) m)")
         v.check(dk < args.tol,
                 f"the steering controller brought p^s to ({ps(data[k])[0] * 1e3:.1f}, "
                 f"{ps(data[k])[1] * 1e3:.1f}) mm of (0, 0) at t = {t[k]:.2f} s "
@@ -211,6 +225,8 @@ def main():
     f.add_argument("--final-tol", type=float, default=0.05, help="m")
     f.add_argument("--skip", type=float, default=1.0, help="rotate: s before the peak is taken")
     f.add_argument("--offset", default="0,0", help="offset: robot_sim's --offset")
+    f.add_argument("--lookahead", type=float, default=0.0,
+                   help="m: the controlled point is this far ahead of the pose (unicycles)")
     args = ap.parse_args()
     (drive if args.cmd == "drive" else closed_loop)(args)
 

@@ -18,6 +18,12 @@
 //! by its own stamp than the one held. Velocities: differentiated poses over the robots'
 //! stamps, or the odometry twist rotated from the body frame to the world.
 //!
+//! **Controlled points.** With `lookahead` l > 0 every agent's point is its look-ahead point
+//! `p_i + l (cos yaw_i, sin yaw_i)` (`formation_core::robot::lookahead_point`), the point that
+//! agent_node `--output unicycle` places in the shape; the steering point is theirs. (Steering
+//! the axles' centroid instead makes the heading-dependent difference of up to l a disturbance
+//! inside the steering loop: unicycles then orbit the reference.)
+//!
 //! **Staleness.** An agent whose newest sample arrived more than `sensor_timeout` ago is
 //! *silent* (counted once per silence, and once when it returns). A tick at which every agent
 //! has a fresh sample (and a velocity) has the steering point `p^s = sum gamma_i p_i`,
@@ -31,7 +37,8 @@
 //! robots are.
 
 use formation_core::pilot::{Pilot, SteeringCommand as CoreSteering};
-use formation_core::steering_point::{body_to_world, difference, weighted_sum};
+use formation_core::robot::{lookahead_point, lookahead_velocity, yaw_of, PoseDifference};
+use formation_core::steering_point::{body_to_world, weighted_sum};
 use formation_core::vstruct::Quat;
 use formation_msgs::{Accel, Header, Odometry, PoseStamped, SteeringCommand};
 use nalgebra::Vector3;
@@ -62,6 +69,9 @@ pub struct TimedPilotRules {
     pub world_frame: String,
     /// An agent whose newest sample arrived longer ago than this (s) is silent.
     pub sensor_timeout: f64,
+    /// Distance (m) of each agent's controlled point ahead of its pose along its heading; 0:
+    /// the pose itself.
+    pub lookahead: f64,
 }
 
 /// An input of the machine. `agent` is numbered from 1.
@@ -87,6 +97,9 @@ struct Held {
     p: Vector3<f64>,
     v: Option<Vector3<f64>>,
     silent: bool,
+    /// Poses: the differencing, over stamps counted from `origin` (ns).
+    diff: PoseDifference,
+    origin: i64,
 }
 
 /// The pilot's timer loop (module documentation).
@@ -186,13 +199,13 @@ impl TimedPilotMachine {
         out.push(Action::warn(reason, text));
     }
 
-    /// Position (and odometry velocity in the world frame) of a sample, or the reason to drop
-    /// it.
+    /// The controlled point (and, for odometry, its velocity in the world frame) of a sample,
+    /// or the reason to drop it.
     fn read(
         &self,
         header: &Header,
-        position: &formation_msgs::Point,
-        odometry: Option<(&formation_msgs::Quaternion, &formation_msgs::Vector3)>,
+        pose: &formation_msgs::Pose,
+        twist: Option<&formation_msgs::Twist>,
     ) -> Result<(Vector3<f64>, Option<Vector3<f64>>), (Reason, String)> {
         if header.frame_id != self.rules.world_frame {
             return Err((
@@ -204,6 +217,7 @@ impl TimedPilotMachine {
             ));
         }
         let invalid = |text: String| Err((Reason::AgentPoseInvalid, text));
+        let position = &pose.position;
         if !position.is_finite() {
             return invalid(format!(
                 "non-finite position ({}, {}, {})",
@@ -214,28 +228,45 @@ impl TimedPilotMachine {
             return invalid(format!("stamp {:?} is not a time", header.stamp));
         }
         let p = Vector3::new(position.x, position.y, position.z);
-        let Some((q, v)) = odometry else {
-            return Ok((p, None));
-        };
-        if !q.is_finite() || !q.is_unit(ORIENTATION_TOLERANCE) {
-            return invalid(format!(
-                "orientation ({}, {}, {}, {}) is not a unit quaternion",
-                q.x, q.y, q.z, q.w
-            ));
-        }
-        if !v.is_finite() {
-            return invalid(format!(
-                "non-finite twist.twist.linear ({}, {}, {})",
-                v.x, v.y, v.z
-            ));
-        }
+        let l = self.rules.lookahead;
+        let o = &pose.orientation;
         let q = Quat {
-            x: q.x,
-            y: q.y,
-            z: q.z,
-            w: q.w,
+            x: o.x,
+            y: o.y,
+            z: o.z,
+            w: o.w,
         };
-        Ok((p, Some(body_to_world(&q, &convert::vec3(v)))))
+        // the orientation matters for a look-ahead point and for an odometry twist
+        if l > 0.0 || twist.is_some() {
+            if !(o.is_finite() && o.is_unit(ORIENTATION_TOLERANCE)) {
+                return invalid(format!(
+                    "orientation ({}, {}, {}, {}) is not a unit quaternion",
+                    o.x, o.y, o.z, o.w
+                ));
+            }
+        }
+        let yaw = yaw_of(&q).unwrap_or(0.0); // unit: always Some
+        let point = if l > 0.0 {
+            lookahead_point(&p, yaw, l)
+        } else {
+            p
+        };
+        let Some(tw) = twist else {
+            return Ok((point, None));
+        };
+        if !tw.linear.is_finite() || !tw.angular.is_finite() {
+            return invalid(format!(
+                "non-finite twist (linear ({}, {}, {}), angular ({}, {}, {}))",
+                tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z
+            ));
+        }
+        let body = convert::vec3(&tw.linear);
+        let v = if l > 0.0 {
+            lookahead_velocity(yaw, &body, tw.angular.z, l)
+        } else {
+            body_to_world(&q, &body)
+        };
+        Ok((point, Some(v)))
     }
 
     fn take_sample(
@@ -275,13 +306,15 @@ impl TimedPilotMachine {
             self.counters.bump(Reason::AgentPoseRecovered);
             out.push(Action::info(format!("agent_{agent}'s {what} is back")));
         }
+        // poses: a fresh pair, not across a silence; stamps counted from the first one as
+        // integers (seconds since the epoch as f64 resolve only 0.24 us)
+        let (mut diff, origin) = match &held {
+            Some(h) if !h.silent => (h.diff, h.origin),
+            _ => (PoseDifference::new(), stamp),
+        };
         let v = match self.measured {
             Measured::Odometry => v,
-            // a fresh pair of poses: not across a silence
-            Measured::Poses => held
-                .as_ref()
-                .filter(|h| !h.silent)
-                .and_then(|h| difference(&h.p, 0.0, &p, (stamp - h.stamp) as f64 * 1e-9)),
+            Measured::Poses => diff.update((stamp - origin) as f64 * 1e-9, &p),
         };
         self.agents[agent - 1] = Some(Held {
             arrived: now,
@@ -289,6 +322,8 @@ impl TimedPilotMachine {
             p,
             v,
             silent: false,
+            diff,
+            origin,
         });
     }
 
@@ -318,7 +353,7 @@ impl TimedPilotMachine {
             TimedPilotInput::Pose(agent, r) => {
                 let s = match *r {
                     Ok(m) => self
-                        .read(&m.header, &m.pose.position, None)
+                        .read(&m.header, &m.pose, None)
                         .map(|(p, v)| (m.header, p, v)),
                     Err(e) => Err((Reason::AgentPoseUnreadable, format!("unreadable: {e}"))),
                 };
@@ -327,11 +362,7 @@ impl TimedPilotMachine {
             TimedPilotInput::Odometry(agent, r) => {
                 let s = match *r {
                     Ok(m) => self
-                        .read(
-                            &m.header,
-                            &m.pose.pose.position,
-                            Some((&m.pose.pose.orientation, &m.twist.twist.linear)),
-                        )
+                        .read(&m.header, &m.pose.pose, Some(&m.twist.twist))
                         .map(|(p, v)| (m.header, p, v)),
                     Err(e) => Err((Reason::AgentPoseUnreadable, format!("unreadable: {e}"))),
                 };
@@ -501,6 +532,7 @@ mod tests {
             gamma: vec![0.25; 4],
             world_frame: "world".into(),
             sensor_timeout: 5.0 * DT,
+            lookahead: 0.0,
         }
     }
 
@@ -765,6 +797,61 @@ mod tests {
         m.on_input(now, bad);
         m.on_input(now, odom(2, now + DT, [0.0, 0.0], 0.0, [f64::NAN, 0.0]));
         assert_eq!(m.counters().get(Reason::AgentPoseInvalid), 2);
+    }
+
+    #[test]
+    fn look_ahead_points_are_steered_when_asked() {
+        let p = Pilot::new(&config::Pilot::Hold, 2, DT).unwrap();
+        let mut r = rules();
+        r.lookahead = 0.2;
+        let mut m = TimedPilotMachine::new(p, StepClock::new(DT), Measured::Poses, r, WALL0, 0.0);
+        let now = m.poll_timeout().unwrap();
+        let yaw = std::f64::consts::FRAC_PI_2;
+        let q = Quat::from_axis_angle(&Vector3::z(), yaw);
+        for t in [now - DT, now] {
+            for (k, d) in SHAPE.iter().enumerate() {
+                let mut s = pose(k + 1, t, d[0], d[1]);
+                if let TimedPilotInput::Pose(_, r) = &mut s {
+                    r.as_mut().as_mut().unwrap().pose.orientation =
+                        Quaternion::new(q.x, q.y, q.z, q.w);
+                }
+                assert!(m.on_input(now, s).is_empty());
+            }
+        }
+        m.on_tick(now);
+        // every robot faces +y: the look-ahead points, and their centroid, are 0.2 m up
+        let (ps, _) = m.steering_point().unwrap();
+        assert!((ps - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-12, "{ps}");
+        // the heading is needed: a pose without a unit quaternion is dropped
+        m.on_input(now, pose(1, now + DT, 0.0, 0.0));
+        assert_eq!(
+            m.counters().get(Reason::AgentPoseInvalid),
+            0,
+            "identity is a heading"
+        );
+        let mut bad = pose(1, now + 2.0 * DT, 0.0, 0.0);
+        if let TimedPilotInput::Pose(_, r) = &mut bad {
+            r.as_mut().as_mut().unwrap().pose.orientation = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+        }
+        m.on_input(now, bad);
+        assert_eq!(m.counters().get(Reason::AgentPoseInvalid), 1);
+        // odometry: a unicycle turning on the spot moves its look-ahead point sideways
+        let p = Pilot::new(&config::Pilot::Hold, 2, DT).unwrap();
+        let mut r = rules();
+        r.lookahead = 0.2;
+        let mut m =
+            TimedPilotMachine::new(p, StepClock::new(DT), Measured::Odometry, r, WALL0, 0.0);
+        for (k, d) in SHAPE.iter().enumerate() {
+            let mut s = odom(k + 1, now, *d, 0.0, [0.0, 0.0]);
+            if let TimedPilotInput::Odometry(_, r) = &mut s {
+                r.as_mut().as_mut().unwrap().twist.twist.angular.z = 0.5;
+            }
+            m.on_input(now, s);
+        }
+        m.on_tick(now);
+        let (ps, vs) = m.steering_point().unwrap();
+        assert!((ps - Vector3::new(0.2, 0.0, 0.0)).norm() < 1e-12, "{ps}");
+        assert!((vs - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-12, "{vs}");
     }
 
     #[test]
