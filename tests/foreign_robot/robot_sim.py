@@ -21,7 +21,9 @@ Each robot i (numbered from 1):
     `--cmd-timeout` (0.5 s), or before the first one, as real bases do;
   * publishes `<ns>/agent_<i>/pose` (geometry_msgs/msg/PoseStamped, frame_id `world`) at
     `--rate` (100 Hz), best effort, volatile, keep last 5 (the sensor-data profile), stamped
-    with the wall-clock time of the state it carries.
+    with the wall-clock time of the state it carries; with `--odometry` also
+    `<ns>/agent_<i>/odom` (nav_msgs/msg/Odometry, frame_id `world`, child_frame_id
+    `agent_<i>`, the twist in the body frame as ROS has it: the lagged (vx, vy, w)).
 
 Timing: a fixed-rate loop on the monotonic clock. Tick k integrates the state to t0 + k T
 (T = 1 / rate, exact for the lag with the command held over each period) and publishes it
@@ -61,8 +63,9 @@ from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 
 from ros_dds import (  # noqa: E402
-    REALTIME_COMMAND, ROBOT_COMMAND, ROBOT_INPUT, Header, Point, Pose, PoseStamped, Quaternion,
-    SteeringCommand, Time, Twist, TwistStamped,
+    REALTIME_COMMAND, ROBOT_COMMAND, ROBOT_INPUT, Header, Odometry, Point, Pose,
+    PoseStamped, PoseWithCovariance, Quaternion, SteeringCommand, Time, Twist, TwistStamped,
+    TwistWithCovariance, Vector3,
 )
 
 WORLD = "world"
@@ -189,6 +192,8 @@ def main():
                     help="stop when the last command is older than this, s")
     ap.add_argument("--cmd-stamped", action="store_true",
                     help="commands are geometry_msgs/msg/TwistStamped")
+    ap.add_argument("--odometry", action="store_true",
+                    help="also publish agent_<i>/odom (nav_msgs/msg/Odometry, body-frame twist)")
     ap.add_argument("--observe-steering", action="store_true",
                     help="record the yaw of the pilot's q^F in the CSV (never used by the robots)")
     ap.add_argument("--csv", help="trajectory, one row per tick")
@@ -219,10 +224,13 @@ def main():
 
     dp = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
     cmd_type = TwistStamped if args.cmd_stamped else Twist
-    writers, readers = [], []
+    writers, odom_writers, readers = [], [], []
     for i in range(1, n + 1):
         pt = Topic(dp, topic_name(args.namespace, i, "pose"), PoseStamped, qos=ROBOT_INPUT)
         writers.append(DataWriter(dp, pt, qos=ROBOT_INPUT))
+        if args.odometry:
+            ot = Topic(dp, topic_name(args.namespace, i, "odom"), Odometry, qos=ROBOT_INPUT)
+            odom_writers.append(DataWriter(dp, ot, qos=ROBOT_INPUT))
         ct = Topic(dp, topic_name(args.namespace, i, "cmd_vel"), cmd_type, qos=ROBOT_COMMAND)
         r = DataReader(dp, ct, qos=ROBOT_COMMAND)
         readers.append((r, ReadCondition(r, SampleState.Any | ViewState.Any | InstanceState.Any)))
@@ -305,10 +313,15 @@ def main():
         done = due
         stamp_ns = wall0 + round(done * period * 1e9)
         stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
-        for w, rb in zip(writers, robots):
-            w.write(PoseStamped(header=Header(stamp=stamp, frame_id=WORLD),
-                                pose=Pose(position=Point(rb.x, rb.y, 0.0),
-                                          orientation=quat_z(rb.yaw))))
+        for k, (w, rb) in enumerate(zip(writers, robots)):
+            pose = Pose(position=Point(rb.x, rb.y, 0.0), orientation=quat_z(rb.yaw))
+            w.write(PoseStamped(header=Header(stamp=stamp, frame_id=WORLD), pose=pose))
+            if odom_writers:
+                twist = Twist(linear=Vector3(rb.vx, rb.vy, 0.0), angular=Vector3(0.0, 0.0, rb.w))
+                odom_writers[k].write(Odometry(
+                    header=Header(stamp=stamp, frame_id=WORLD), child_frame_id=f"agent_{k + 1}",
+                    pose=PoseWithCovariance(pose=pose, covariance=[0.0] * 36),
+                    twist=TwistWithCovariance(twist=twist, covariance=[0.0] * 36)))
         if csv:
             row = [f"{stamp_ns / 1e9:.6f}", f"{done * period:.6f}"]
             for rb in robots:

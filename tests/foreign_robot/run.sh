@@ -6,7 +6,9 @@
 #
 #   check 0   robot_sim alone, driven over Cyclone by drive_check.py (holonomic, unicycle):
 #             pose rate and stamps, kinematics, command timeout
-#   per kinematics (holonomic + --output velocity, unicycle + --output unicycle):
+#   per kinematics (holonomic + --output velocity + Twist, unicycle + --output unicycle +
+#   TwistStamped, look-ahead 0.2 m for agents and pilot; the holonomic rotate run senses
+#   odometry, every other run poses):
 #     sim1    from sim1's start, formation error < $SIM1_TOL m at t = $SIM1_AT s
 #     rotate  the rotate scenario's 90 degree turn: the shape holds (peak < $ROTATE_TOL m)
 #     offset  from sim2's formation moved by $OFFSET, the steering controller of sim2 brings
@@ -100,25 +102,32 @@ for kin in holonomic unicycle; do
     "$PY" "$HERE/verdict.py" drive "$D" || status=1
 done
 
-# one closed-loop run: NAME KINEMATICS OUTPUT ROBOT_SCENARIO OFFSET PILOT_SCENARIO SECONDS, then
-# the verdict's arguments
+# one closed-loop run: NAME KINEMATICS OUTPUT SENSING ROBOT_SCENARIO OFFSET PILOT_SCENARIO
+# SECONDS, then the verdict's arguments. Unicycles take geometry_msgs/TwistStamped (as Jazzy's
+# diff_drive_controller), holonomic bases geometry_msgs/Twist; SENSING (poses or odometry) is
+# both the agents' --sensing and the pilot's --steering-point.
 run_loop() {
-    local name="$1" kin="$2" output="$3" rscen="$4" offset="$5" pscen="$6" secs="$7"
-    shift 7
+    local name="$1" kin="$2" output="$3" sensing="$4" rscen="$5" offset="$6" pscen="$7" secs="$8"
+    shift 8
     local D="$OUT/$name"
     mkdir -p "$D"
-    local l=0
-    [ "$output" = unicycle ] && l=$LOOKAHEAD
-    "$BIN/agent_node" --config "$CONFIG" --gains "$GAINS" --agents 1..4 --sensing poses \
-        --output "$output" --lookahead "$LOOKAHEAD" >"$D/agents.log" 2>&1 &
+    local l=0 agent_flags=() robot_flags=()
+    if [ "$output" = unicycle ]; then
+        l=$LOOKAHEAD
+        agent_flags+=(--cmd-vel-stamped)
+        robot_flags+=(--cmd-stamped)
+    fi
+    [ "$sensing" = odometry ] && robot_flags+=(--odometry)
+    "$BIN/agent_node" --config "$CONFIG" --gains "$GAINS" --agents 1..4 --sensing "$sensing" \
+        --output "$output" --lookahead "$LOOKAHEAD" "${agent_flags[@]}" >"$D/agents.log" 2>&1 &
     local AG=$!
     PIDS+=("$AG")
-    "$BIN/pilot_node" --config "$CONFIG" --scenario "$pscen" --steering-point poses \
+    "$BIN/pilot_node" --config "$CONFIG" --scenario "$pscen" --steering-point "$sensing" \
         --lookahead "$l" >"$D/pilot.log" 2>&1 &
     local PI=$!
     PIDS+=("$PI")
     "$PY" "$HERE/robot_sim.py" --config "$CONFIG" --scenario "$rscen" --offset "$offset" \
-        --kinematics "$kin" --duration "$secs" --observe-steering \
+        --kinematics "$kin" --duration "$secs" --observe-steering "${robot_flags[@]}" \
         --csv "$D/robots.csv" --summary "$D/robots.json" >"$D/robot_sim.log" 2>&1 \
         || { cat "$D/robot_sim.log" >&2; die "$name: robot_sim.py failed"; }
     kill -TERM "$AG" "$PI" 2>/dev/null || true
@@ -129,13 +138,14 @@ run_loop() {
         --lookahead "$l" "$@" || status=1
 }
 
-for pair in holonomic:velocity unicycle:unicycle; do
-    kin="${pair%%:*}" output="${pair#*:}"
-    run_loop "sim1_$output" "$kin" "$output" sim1 0,0 sim1 "$SIM1_SECONDS" \
+# the holonomic rotate run senses odometry (agents and pilot); every other run poses
+for pair in holonomic:velocity:odometry unicycle:unicycle:poses; do
+    IFS=: read -r kin output rot_sensing <<<"$pair"
+    run_loop "sim1_$output" "$kin" "$output" poses sim1 0,0 sim1 "$SIM1_SECONDS" \
         --kind sim1 --at "$SIM1_AT" --tol "$SIM1_TOL"
-    run_loop "rotate_$output" "$kin" "$output" rotate 0,0 rotate "$ROTATE_SECONDS" \
+    run_loop "rotate_$output" "$kin" "$output" "$rot_sensing" rotate 0,0 rotate "$ROTATE_SECONDS" \
         --kind rotate --tol "$ROTATE_TOL" --final-tol "$ROTATE_END_TOL" --skip 0
-    run_loop "offset_$output" "$kin" "$output" sim2 "$OFFSET" sim2 "$OFFSET_SECONDS" \
+    run_loop "offset_$output" "$kin" "$output" poses sim2 "$OFFSET" sim2 "$OFFSET_SECONDS" \
         --kind offset --offset "$OFFSET" --at "$OFFSET_AT" --tol "$OFFSET_TOL"
 done
 exit $status

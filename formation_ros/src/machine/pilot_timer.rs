@@ -237,13 +237,12 @@ impl TimedPilotMachine {
             w: o.w,
         };
         // the orientation matters for a look-ahead point and for an odometry twist
-        if l > 0.0 || twist.is_some() {
-            if !(o.is_finite() && o.is_unit(ORIENTATION_TOLERANCE)) {
-                return invalid(format!(
-                    "orientation ({}, {}, {}, {}) is not a unit quaternion",
-                    o.x, o.y, o.z, o.w
-                ));
-            }
+        let needs_heading = l > 0.0 || twist.is_some();
+        if needs_heading && !(o.is_finite() && o.is_unit(ORIENTATION_TOLERANCE)) {
+            return invalid(format!(
+                "orientation ({}, {}, {}, {}) is not a unit quaternion",
+                o.x, o.y, o.z, o.w
+            ));
         }
         let yaw = yaw_of(&q).unwrap_or(0.0); // unit: always Some
         let point = if l > 0.0 {
