@@ -11,7 +11,8 @@
 //! a zero quaternion, or unreadable, is dropped and counted ([`Reason`]).
 //!
 //! **Timer.** The machine runs its own timer at the formation's sample time `dt`: the first
-//! [`RobotAgentMachine::on_tick`] starts it, then it wants a tick every `dt`
+//! [`RobotAgentMachine::on_tick`] starts it (with `--output accel`, the first one once its own
+//! pose and a steering command are in), then it wants a tick every `dt`
 //! ([`RobotAgentMachine::poll_timeout`]); a tick more than one period late skips the missed
 //! ticks (counted as [`Reason::Overrun`]). At each tick it takes the latest sample of each
 //! input:
@@ -510,9 +511,14 @@ impl RobotAgentMachine {
     ) {
         let l = self.rules.offset();
         let point = robot::lookahead_point(&p, yaw, l);
+        let timeout = self.rules.sensor_timeout;
         let Some(track) = self.tracks.get_mut(&agent) else {
             return;
         };
+        if track.fix.is_some_and(|f| now - f.arrival > timeout) {
+            // after a silence the last pose is too old to difference against
+            track.difference = PoseDifference::new();
+        }
         let velocity = match velocity {
             Some(v) => Some(v),
             None => track.difference.update(stamp, &point),
@@ -528,7 +534,23 @@ impl RobotAgentMachine {
     /// When the machine next wants [`RobotAgentMachine::on_tick`] (s): at once before the
     /// first tick, then every sample time (`t_0 + n dt`, from the first tick `t_0`).
     pub fn poll_timeout(&self) -> Option<f64> {
+        if self.timer.is_none() && !self.may_start() {
+            return None;
+        }
         Some(self.due().unwrap_or(f64::NEG_INFINITY))
+    }
+
+    /// Whether the timer may start: at once for the velocity outputs (a zero Twist until the
+    /// inputs come); with `--output accel`, which publishes nothing without them, once the own
+    /// pose and a steering command are in, so that the first tick answers them (plant_sim's
+    /// real-time warm-up waits for a command stamped at its step 0, `/clock` 0).
+    fn may_start(&self) -> bool {
+        self.rules.output != Output::Accel
+            || (self.steering.is_some()
+                && self
+                    .tracks
+                    .get(&self.agent.index())
+                    .is_some_and(|t| t.fix.is_some()))
     }
 
     fn due(&self) -> Option<f64> {
@@ -540,6 +562,9 @@ impl RobotAgentMachine {
     pub fn on_tick(&mut self, now: f64) -> Vec<RobotAction> {
         let mut out = Vec::new();
         let dt = self.rules.sample_time;
+        if self.timer.is_none() && !self.may_start() {
+            return out;
+        }
         let (t0, n) = *self.timer.get_or_insert((now, 0));
         let due = t0 + n as f64 * dt;
         if now < due - TICK_TOLERANCE {
@@ -824,6 +849,7 @@ mod tests {
     use formation_core::lti::Controller;
     use formation_msgs::{Header, Point, Pose, Quaternion, Time};
     use nalgebra::DMatrix;
+    use proptest::prelude::*;
     use std::f64::consts::FRAC_PI_2;
 
     const DT: f64 = 0.01;
@@ -958,6 +984,10 @@ mod tests {
         assert!(times.windows(2).all(|w| (w[1] - w[0] - DT).abs() < 1.5e-3));
         assert!(m.on_tick(m.poll_timeout().unwrap() - 1e-4).is_empty());
         assert_eq!(m.ticks(), 100);
+        // a wake a rounding error early (a /clock of k dt against t_0 + n dt) is the tick
+        let due = m.poll_timeout().unwrap();
+        assert_eq!(m.on_tick(due - 1e-12).len(), 1, "zero twist");
+        assert_eq!(m.ticks(), 101);
         let due = m.poll_timeout().unwrap();
         m.on_tick(due + 3.5 * DT);
         assert_eq!(m.counters().get(Reason::Overrun), 1);
@@ -1029,10 +1059,13 @@ mod tests {
             "restarts from the measured velocity"
         );
         assert!(m.health(t).degraded.unwrap().contains("own pose"));
-        // back: two poses give the velocity estimate again, then it controls
-        feed(&mut m, t + 0.001, steered(all_poses(t, 0.5)));
+        // back: one pose after the silence gives no velocity estimate (not differenced
+        // across the gap), two do, then it controls
         t += DT;
         feed(&mut m, t, steered(all_poses(t, 0.5)));
+        assert_eq!(twist(&m.on_tick(t)), Twist::default());
+        feed(&mut m, t + 0.005, steered(all_poses(t + 0.005, 0.5)));
+        t += DT;
         assert_ne!(twist(&m.on_tick(t)), Twist::default());
         assert!(m.health(t).degraded.is_none());
     }
@@ -1041,8 +1074,17 @@ mod tests {
     #[test]
     fn accel_output_holds_its_tongue_without_own_pose() {
         let mut m = machine(Output::Accel);
+        // the timer waits for the own pose and a steering command
+        assert_eq!(m.poll_timeout(), None);
         feed(&mut m, 0.0, vec![steer(0.0)]);
-        assert!(commands(&m.on_tick(0.0)).is_empty());
+        assert!(m.on_tick(0.0).is_empty());
+        assert_eq!((m.ticks(), m.poll_timeout()), (0, None));
+        feed(&mut m, 0.005, all_poses(0.0, 0.0));
+        assert_eq!(m.poll_timeout(), Some(f64::NEG_INFINITY));
+        // the first tick answers at once (plant_sim's warm-up repeats /clock 0)
+        assert_eq!(accel(&m.on_tick(0.0)), Vector3::zeros());
+        // stale own pose: nothing published, counted
+        assert!(commands(&m.on_tick(0.1)).is_empty());
         assert_eq!(m.counters().get(Reason::OwnPoseStale), 1);
     }
 
@@ -1264,5 +1306,114 @@ mod tests {
         assert!(
             RobotAgentMachine::new(agent(), 1, rules(Sensing::Relative, Output::Accel)).is_err()
         );
+    }
+
+    fn hostile() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -100.0..100.0f64,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(1e300),
+            Just(-1e-300),
+            Just(0.0),
+        ]
+    }
+
+    #[derive(Debug, Clone)]
+    enum Event {
+        Input(RobotInput),
+        Tick,
+    }
+
+    fn event() -> impl Strategy<Value = Event> {
+        let frame = prop_oneof![
+            Just("world".to_string()),
+            Just("map".to_string()),
+            Just(String::new())
+        ];
+        let pose = (
+            0..5usize,
+            hostile(),
+            hostile(),
+            hostile(),
+            hostile(),
+            hostile(),
+            frame.clone(),
+        )
+            .prop_map(|(agent, stamp, x, y, qz, qw, frame)| {
+                let mut m = pose_msg(0.0, x, y, 0.0);
+                m.header.stamp = Time::try_from_secs_f64(stamp).unwrap_or(Time::MAX);
+                m.header.frame_id = frame;
+                m.pose.orientation = Quaternion::new(0.0, 0.0, qz, qw);
+                Event::Input(RobotInput::Pose {
+                    agent,
+                    sample: Ok(m),
+                })
+            });
+        let odom = (0..5usize, hostile(), hostile(), hostile(), hostile(), frame).prop_map(
+            |(agent, x, vx, wz, qw, frame)| {
+                let mut o = convert::odometry(
+                    Time::ZERO,
+                    "b",
+                    &Vector3::new(x, 0.0, 0.0),
+                    &Vector3::new(vx, 0.0, 0.0),
+                );
+                o.header.frame_id = frame;
+                o.twist.twist.angular.z = wz;
+                o.pose.pose.orientation.w = qw;
+                Event::Input(RobotInput::Odometry {
+                    agent,
+                    sample: Ok(Box::new(o)),
+                })
+            },
+        );
+        let steering = (hostile(), hostile()).prop_map(|(f, qw)| {
+            let mut m = convert::steering_msg(Time::ZERO, &CoreSteering::default());
+            m.linear_acceleration.x = f;
+            m.orientation.w = qw;
+            Event::Input(RobotInput::Steering(Ok(m)))
+        });
+        prop_oneof![
+            3 => pose,
+            2 => odom,
+            1 => steering,
+            1 => Just(Event::Input(RobotInput::Pose { agent: 0, sample: Err("x".into()) })),
+            3 => Just(Event::Tick),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// Hostile inputs (NaN, inf, huge values, wrong frames, unknown agents, any stamp) and
+        /// ticks at random times: never a panic, every command finite and within the limits.
+        #[test]
+        fn hostile_inputs_never_break_the_limits(
+            events in proptest::collection::vec((event(), 0.0..0.05f64), 1..80),
+            output in prop_oneof![Just(Output::Accel), Just(Output::Velocity), Just(Output::Unicycle)],
+            sensing in prop_oneof![Just(Sensing::Poses), Just(Sensing::Odometry)],
+        ) {
+            let mut m = RobotAgentMachine::new(agent(), 1, rules(sensing, output)).unwrap();
+            let mut now = 0.0;
+            for (e, dt) in events {
+                now += dt;
+                let out = match e {
+                    Event::Input(i) => m.on_input(now, i),
+                    Event::Tick => m.on_tick(now),
+                };
+                for c in commands(&out) {
+                    match c {
+                        RobotCommand::Accel(u) => prop_assert!(u.iter().all(|x| x.is_finite())),
+                        RobotCommand::Twist(t) => {
+                            prop_assert!(t.is_finite(), "{t:?}");
+                            prop_assert!(t.linear.x.hypot(t.linear.y) <= 1.0 + 1e-9, "{t:?}");
+                            prop_assert!(t.angular.z.abs() <= 1.5 + 1e-9, "{t:?}");
+                        }
+                    }
+                }
+                m.health(now);
+            }
+        }
     }
 }
