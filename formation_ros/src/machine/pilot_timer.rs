@@ -875,4 +875,38 @@ mod tests {
         // script's 0.02 s from its own t = 0
         assert_eq!(fs, vec![0.0, 0.0, 0.0, 1.0, 1.0, 0.0]);
     }
+
+    #[test]
+    fn a_late_tick_keeps_the_virtual_structure_on_wall_time() {
+        // tau^F = 1 rad/s^2 from t = 0: omega^F at the step n after the start is n dt exactly
+        let script = config::Pilot::Script(vec![Segment {
+            start: 0.0,
+            end: 100.0,
+            linear: Vector3::zeros(),
+            angular: Vector3::new(0.0, 0.0, 1.0),
+        }]);
+        let mut m = machine_with(&script, Measured::Poses);
+        let mut now = m.poll_timeout().unwrap();
+        for _ in 0..3 {
+            feed_all(&mut m, now - 0.001, now, [0.0, 0.0], [0.0, 0.0]);
+            m.on_tick(now);
+            now += DT;
+        }
+        let k0 = m.started().unwrap();
+        // poses go on arriving, but the pilot wakes 7 periods late once
+        let late = now + 7.0 * DT;
+        feed_all(&mut m, late - 0.001, late, [0.0, 0.0], [0.0, 0.0]);
+        let out = m.on_tick(late);
+        let cmd = published(&out)[0];
+        let k = StepClock::new(DT).step_of(&cmd.header.stamp).unwrap();
+        assert_eq!(m.counters().get(Reason::Overrun), 1);
+        // the broadcast of step k carries omega^F(t_k) = (k - k0) dt: every missed period was
+        // integrated, so the formation's attitude is where wall time says
+        let want = (k - k0) as f64 * DT;
+        assert!(
+            (cmd.angular_velocity.z - want).abs() < 1e-12,
+            "{} vs {want}",
+            cmd.angular_velocity.z
+        );
+    }
 }
