@@ -169,9 +169,10 @@ impl TimedPilotMachine {
         self.steps
     }
 
-    /// Steps of the virtual structure without a steering point (after the start).
+    /// Steps of the virtual structure without a steering point (after the start), whatever
+    /// the pilot's source.
     pub fn missed(&self) -> u64 {
-        self.pilot.missed_steering_points()
+        self.counters.get(Reason::SteeringPointMissed)
     }
 
     /// The steering point `(p^s, v^s)` of the last tick that had one.
