@@ -102,6 +102,24 @@ class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
 
 
 @dataclass
+class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
+    translation: Vector3
+    rotation: Quaternion
+
+
+@dataclass
+class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
+    header: Header
+    child_frame_id: str
+    transform: Transform
+
+
+@dataclass
+class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
+    transforms: sequence[TransformStamped]
+
+
+@dataclass
 class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
     clock: Time
 
@@ -219,6 +237,7 @@ def qos(reliable, transient_local, depth):
 REALTIME_SENSOR = qos(False, False, 5)  # relative_position, steering_point
 REALTIME_COMMAND = qos(True, False, 5)  # cmd_accel, steering
 VIEWER = qos(True, False, 10)  # odom
+TF = qos(True, False, 100)  # /tf: rclcpp's DynamicBroadcasterQoS, what tf2_ros listens with
 CLOCK = qos(False, False, 1)  # /clock
 ROSOUT = qos(True, False, 100)  # /rosout: a volatile reliable reader matches rcl's profile
 LOCKSTEP = qos(True, True, 16)  # every data topic without --realtime
