@@ -42,6 +42,7 @@ pub mod poles;
 pub mod robot;
 pub mod sampled;
 pub mod sim;
+pub mod steering_point;
 pub mod vstruct;
 pub mod zhang_chen;
 
