@@ -51,4 +51,5 @@ echo "== DDS Security (SROS2 keystore): only the pilot steers, nothing readable 
 echo "== MCAP recording of a DDS run read back by the PyPI mcap readers (independent decoder)"
 bash tests/mcap_check/run.sh
 echo "== colcon workspace: agent_node, pilot_node, plant_sim as ament_cargo packages; install tree and launch file" && bash tests/colcon/run.sh
+echo "== foreign robots: Cyclone robot_sim closed with agent_node --sensing poses|odometry --output velocity|unicycle and pilot_node --steering-point poses|odometry, real time, in a private netns" && bash tests/foreign_robot/run.sh
 echo "== all tests passed"
