@@ -12,16 +12,18 @@
 # start-up ones (no_steering_yet, no_command_yet, repeated_measurement,
 # repeated_steering_point) and viewer_writes_without_subscriber.
 #
-#   scripts/soak.sh [--seconds S] [--out DIR]
+#   scripts/soak.sh [--seconds S] [--out DIR] [--plant-args "..."]   (e.g. "--record false")
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 SECONDS_RUN=600
 OUT="$ROOT/target/soak"
+PLANT_ARGS=""
 while [ $# -gt 0 ]; do
     case "$1" in
         --seconds) SECONDS_RUN="${2:?}"; shift 2 ;;
         --out) OUT="${2:?}"; shift 2 ;;
+        --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
         -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "soak: unknown argument \`$1\`" >&2; exit 2 ;;
     esac
@@ -34,11 +36,12 @@ if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
         >"$OUT/swarm20.yaml" || exit 2
     ./target/release/synth_tool synth --config "$OUT/swarm20.yaml" --out "$OUT/gains_swarm20.yaml" \
         --quiet || exit 2
-    exec tests/e2e/run.sh --netns "$0" --seconds "$SECONDS_RUN" --out "$OUT"
+    exec tests/e2e/run.sh --netns "$0" --seconds "$SECONDS_RUN" --out "$OUT" --plant-args "$PLANT_ARGS"
 fi
 
 launch_scripts/run_formation.sh --config "$OUT/swarm20.yaml" --gains "$OUT/gains_swarm20.yaml" \
-    --scenario converge --realtime --agents-per-process 5 --out "$OUT/run" >"$OUT/launch.log" 2>&1 &
+    --scenario converge --realtime --agents-per-process 5 --out "$OUT/run" --plant-args "$PLANT_ARGS" \
+    >"$OUT/launch.log" 2>&1 &
 L=$!
 : >"$OUT/rss.tsv"
 t0=$SECONDS

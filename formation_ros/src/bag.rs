@@ -215,14 +215,32 @@ impl Recorder {
         publish_time_ns: u64,
         data: &[u8],
     ) -> Result<()> {
+        self.write_raw(
+            channel.id,
+            &channel.topic,
+            log_time_ns,
+            publish_time_ns,
+            data,
+        )
+    }
+
+    /// One message on the channel `id` (of `topic`, for errors).
+    fn write_raw(
+        &mut self,
+        id: u16,
+        topic: &str,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<()> {
         let header = mcap::records::MessageHeader {
-            channel_id: channel.id,
+            channel_id: id,
             sequence: self.sequence,
             log_time: log_time_ns,
             publish_time: publish_time_ns,
         };
         let r = self.writer()?.write_to_known_channel(&header, data);
-        r.map_err(|e| self.io_error(&format!("cannot write a {} message", channel.topic), e))?;
+        r.map_err(|e| self.io_error(&format!("cannot write a {topic} message"), e))?;
         self.sequence = self.sequence.wrapping_add(1);
         self.messages += 1;
         self.bytes += data.len() as u64;
@@ -306,28 +324,16 @@ impl Recorder {
             .name("mcap-writer".into())
             .spawn(move || {
                 for q in rx {
-                    let header = mcap::records::MessageHeader {
-                        channel_id: q.channel,
-                        sequence: rec.sequence,
-                        log_time: q.log_time_ns,
-                        publish_time: q.publish_time_ns,
-                    };
-                    let r = match rec.writer() {
-                        Ok(w) => w.write_to_known_channel(&header, &q.data).map_err(|e| {
-                            Error::runtime(format!(
-                                "{}: cannot write a {} message: {e}",
-                                rec.path.display(),
-                                q.topic
-                            ))
-                        }),
-                        Err(e) => Err(e),
-                    };
+                    let r = rec.write_raw(
+                        q.channel,
+                        &q.topic,
+                        q.log_time_ns,
+                        q.publish_time_ns,
+                        &q.data,
+                    );
                     if let Err(e) = r {
                         return (rec, Err(e));
                     }
-                    rec.sequence = rec.sequence.wrapping_add(1);
-                    rec.messages += 1;
-                    rec.bytes += q.data.len() as u64;
                 }
                 (rec, Ok(()))
             })
@@ -401,26 +407,10 @@ impl RecorderThread {
     }
 
     fn stop_error(&mut self) -> Error {
-        self.tx = None;
-        match self.handle.take().map(|h| h.join()) {
-            Some(Ok((mut rec, Err(e)))) => {
-                // keep what was written readable by streaming readers
-                let _ = rec.finish();
-                e
-            }
-            Some(Ok((mut rec, Ok(())))) => {
-                let _ = rec.finish();
-                Error::runtime(format!(
-                    "{}: the writer thread stopped",
-                    self.path.display()
-                ))
-            }
-            Some(Err(_)) => Error::runtime(format!(
-                "{}: the writer thread panicked",
-                self.path.display()
-            )),
-            None => Error::runtime(format!(
-                "{}: the recording is already finished",
+        match self.finish() {
+            Err(e) => e,
+            Ok(_) => Error::runtime(format!(
+                "{}: the writer thread stopped",
                 self.path.display()
             )),
         }

@@ -17,10 +17,12 @@ pub struct RecordingSummary {
     pub bytes: u64,
     /// CDR payload bytes.
     pub payload_bytes: u64,
-    /// Wall time (s) the node's loop spent on the recording: serializing and queueing each
-    /// message (compression and file I/O run on the recorder's own thread), plus the wait
-    /// for the writer to finish at the end.
+    /// Wall time (s) the node's step loop spent on the recording: serializing and queueing
+    /// each message (compression and file I/O run on the recorder's own thread).
     pub write_seconds: f64,
+    /// Wall time (s) waited at the end for the writer thread to write what was queued and the
+    /// summary section.
+    pub finish_seconds: f64,
 }
 
 /// `summary.json` (see `formation_ros/README.md`, "Outputs").

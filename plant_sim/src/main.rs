@@ -995,9 +995,10 @@ async fn run() -> Result<()> {
     if let Some(mut bag) = io.bag.borrow_mut().take() {
         let t = Instant::now();
         let size = bag.rec.finish()?;
-        let seconds = bag.seconds + t.elapsed().as_secs_f64();
+        let finish = t.elapsed().as_secs_f64();
+        let seconds = bag.seconds;
         log.info(&format!(
-            "wrote {} ({} messages, {size} bytes, {seconds:.3} s writing)",
+            "wrote {} ({} messages, {size} bytes; {seconds:.3} s on the step loop, {finish:.3} s waiting for the writer at the end)",
             bag.rec.path().display(),
             bag.rec.messages()
         ));
@@ -1008,6 +1009,7 @@ async fn run() -> Result<()> {
             bytes: size,
             payload_bytes: bag.rec.payload_bytes(),
             write_seconds: seconds,
+            finish_seconds: finish,
         });
     }
     let figures = match (&first, &last) {
