@@ -111,9 +111,10 @@ formation_ros::typed_settings! {
 
 const LIMIT: Duration = Duration::from_secs(1);
 
-/// Agent-records kept for the figures (thinned beyond it): 25 000 steps of the paper's 4 agents
-/// (about 4 min at 100 Hz), 5 000 of 20 agents, 1 000 of 100; about 10 MB of memory at most.
-const FIGURE_RECORDS: usize = 100_000;
+/// Agent-records kept for the figures (thinned beyond it): 5 000 steps of the paper's 4 agents
+/// (50 s at 100 Hz; a longer run keeps every 2nd, 4th, ... step), 1 000 of 20 agents, 200 of
+/// 100; a few MB of memory at most, reached in the first seconds of a run.
+const FIGURE_RECORDS: usize = 20_000;
 
 /// `odom_every = -1`: odometry of all agents together at most this many messages per step.
 const ODOM_PER_STEP: usize = 4;

@@ -9,7 +9,9 @@ cyclone_check.py decoded or sent and what plant_sim recorded (trajectory.csv, su
 Prints the figures, writes DIR/verdict.json, exits 1 on any failed check.
 """
 
+import glob
 import json
+import re
 import math
 import sys
 from collections import defaultdict
@@ -89,6 +91,7 @@ def finite(*vs):
 
 def observed(d, config):
     v = Verdict("observed")
+    out_dir = d
     edges, shape = read_formation(config)
     n = len(shape)
     summary = json.load(open(f"{d}/cyclone_summary.json"))
@@ -271,13 +274,27 @@ def observed(d, config):
     # without rotation and with w = 0 (every agent runs every step) that is f^F: the agents'
     # outputs stamped t_k must reproduce the f^F of the command they held (stamped t_k or
     # t_{k-1}: real time uses the latest).
+    # A stall of the machine long enough for every sensor of an agent to time out (the agent
+    # then runs on its own period with eta = 0, said in its log "... after step K") leaves the
+    # agents with different numbers of eta = 0 steps, so the gamma-weighted sum of their
+    # controller states (integral action) is no longer 0 and the identity ends there: it is
+    # checked on the steps before the first such stall (all of them in a clean run).
+    stall = None
+    for f in glob.glob(f"{out_dir}/run/logs/agent*.log"):
+        for line in open(f, errors="replace"):
+            m = re.search(r"silent for .* after step (\d+)", line)
+            if m and "every sensor is silent" in "".join(open(f, errors="replace")):
+                stall = int(m.group(1)) if stall is None else min(stall, int(m.group(1)))
+    if stall is not None:
+        print(f"    every sensor of an agent timed out after step {stall} (a stall of the machine): "
+              f"the identity is checked on steps 1..{stall}")
     cmds = defaultdict(dict)
     for i in range(1, n + 1):
         for s in by_topic[f"/agent_{i}/cmd_accel"]:
             cmds[s["ns"] // DT_NS][i] = s["linear"]
     full = consistent = 0
     for k, u in cmds.items():
-        if len(u) < n:
+        if len(u) < n or (stall is not None and k > stall):
             continue
         full += 1
         ubar = [sum(g[i - 1] * u[i][a] for i in u) for a in range(dof)]

@@ -15,6 +15,9 @@
 //! * an edge i<-j whose last sample arrived more than `sensor_timeout` ago is *silent*: its
 //!   term is left out of eta_p,i (alpha_ij treated as 0) until a sample arrives again; with
 //!   every edge silent the controller keeps running on its own period with eta_p,i = 0;
+//!   when the sensors return behind the own period's last step (by at most
+//!   [`MAX_AHEAD_S`]: the plant stalled briefly), their samples up to that step are late, so
+//!   no step is published or integrated twice;
 //! * a steering command older than `steering_timeout` (by stamps: measured step minus steering
 //!   step, times dt) is replaced by f^F = 0, tau^F = 0, omega^F = 0 and the last q^F, said once
 //!   on the log; the fresh commands are followed again as soon as they come.
@@ -162,6 +165,10 @@ pub struct AgentMachine {
     last_input: Option<f64>,
     /// Real time, every edge silent: the next own tick and its step.
     own_tick: Option<(f64, u64)>,
+    /// Real time: the own period had computed and published up to this step when the sensors
+    /// returned a few steps behind it; their samples up to it are late (a second command and a
+    /// second state update for a period already computed), not a new stream.
+    own_ahead: Option<u64>,
     /// Real time: the timeouts are armed once a step k >= 1 was computed from measurements
     /// (before that, the plant is still warming up on step 0): the time it happened.
     armed: Option<f64>,
@@ -201,6 +208,7 @@ impl AgentMachine {
             first_input: None,
             last_input: None,
             own_tick: None,
+            own_ahead: None,
             armed: None,
             last_compute: None,
             steps: 0,
@@ -381,8 +389,17 @@ impl AgentMachine {
         if self.edges[e].silent {
             self.edges[e].silent = false;
             if self.own_tick.take().is_some() {
-                // the own period's step numbers may have run ahead of the plant's
+                // the own period's step numbers may have run ahead of the plant's: a few steps
+                // (the plant stalled briefly, as a loaded machine does) and the plant's
+                // samples up to the last own step are late; further (the plant restarted, or
+                // stalled for long) and the agent follows the stream again from here
                 self.next = None;
+                if let Some((l, _)) = self.last_output {
+                    if l >= k && ((l - k) as f64) * self.clock.dt() <= MAX_AHEAD_S {
+                        self.next = Some(l + 1);
+                        self.own_ahead = Some(l);
+                    }
+                }
             }
             self.counters.bump(Reason::SensorRecovered);
             out.push(Action::info(format!(
@@ -402,6 +419,10 @@ impl AgentMachine {
                         )));
                     }
                 }
+                return;
+            }
+            if self.own_ahead.is_some_and(|l| k <= l) {
+                self.counters.bump(Reason::MeasurementLate);
                 return;
             }
             let stalled = self
@@ -819,6 +840,7 @@ impl AgentMachine {
                 self.steps += 1;
                 self.last_output = Some((k, u));
                 if self.rules.realtime && !m.is_empty() {
+                    self.own_ahead = None;
                     self.last_compute = Some((k, self.last_input.unwrap_or(0.0)));
                     if k >= 1 && self.armed.is_none() {
                         self.armed = self.last_input;
@@ -1205,6 +1227,54 @@ mod tests {
             "consecutive steps {p:?}"
         );
         assert_eq!(m.silent_edges(), vec![2, 3]);
+    }
+
+    /// The plant stalls for 0.1 s (a loaded machine): the agent runs on its own period, then
+    /// the plant's samples return for steps the own period already published. They are late:
+    /// no second command for a step (stamps strictly increase, as the Cyclone check requires)
+    /// and no second state update for a period; the next step is computed from them.
+    #[test]
+    fn sensors_back_behind_the_own_period_give_no_second_command_for_a_step() {
+        let mut m = machine(true);
+        let mut p = Vec::new();
+        p.extend(published(&feed(&mut m, 0.0, vec![steer(0, 0.25)])));
+        for k in 1..=20u64 {
+            let t = k as f64 * DT;
+            p.extend(published(&feed(
+                &mut m,
+                t,
+                vec![steer(k - 1, 0.25), meas(1, k, 0.1), meas(2, k, 0.2)],
+            )));
+        }
+        // silence from 0.2 s to 0.3 s: own ticks from 0.245 s
+        let mut t = 0.2;
+        while t < 0.3 {
+            t += 0.001;
+            if m.poll_timeout().is_some_and(|d| t >= d) {
+                p.extend(published(&m.on_tick(t)));
+            }
+        }
+        let own_last = p.last().unwrap().0;
+        assert!(own_last > 21, "the own period ran: {p:?}");
+        let state_before = m.state().clone();
+        // the plant resumes where it stalled: steps 21.. arrive, late for the own period
+        for k in 21..=own_last + 3 {
+            p.extend(published(&feed(
+                &mut m,
+                0.3 + (k - 21) as f64 * 1e-4,
+                vec![steer(k - 1, 0.25), meas(1, k, 0.1), meas(2, k, 0.2)],
+            )));
+            if k <= own_last {
+                assert_eq!(m.state(), &state_before, "no state update for step {k}");
+            }
+        }
+        let steps: Vec<u64> = p.iter().map(|x| x.0).collect();
+        assert!(
+            steps.windows(2).all(|w| w[1] > w[0]),
+            "every step published once, in order: {steps:?}"
+        );
+        assert_eq!(*steps.last().unwrap(), own_last + 3, "{steps:?}");
+        assert!(m.counters().get(Reason::MeasurementLate) >= 2);
     }
 
     /// The pilot stops: after steering_timeout the agent uses f^F = 0 with the last q^F, says
