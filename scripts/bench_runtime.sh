@@ -17,8 +17,9 @@
 #     processes of 10 (`rt100`, --rt-seconds): overruns (plant_sim's `overrun` counter, target
 #     < 1 % of the steps), loop latency p50/p99 (bench_probe rtlat, as for N=4; target p99 <=
 #     5 ms), agent CPU (% of one core) and resident memory (VmRSS) per agent; `rtmax`: real
-#     time with 10 processes for N = 100, 200, ... (swarm formations of N/10 clusters from
-#     scripts/gen_swarm_formation.py, gains (43)), the largest N with < 1 % overruns;
+#     time with 10 processes for N = 20, 40, ..., 100 (swarm formations of N/5 clusters of 5 from
+#     scripts/gen_swarm_formation.py, gains (43)), the largest N with < 1 % overruns and
+#     latency p99 <= 5 ms;
 #   * under packet loss (`lossy`): an nftables rule in the namespace drops 5 % or 20 % of the
 #     DDS datagrams (UDP 7400-7700) at random. Lockstep N=4 steps/s at 0, 5 and 20 % (sim1,
 #     --steps-loss steps; the repeats interleave the three), and real time N=4 (sim1,
@@ -344,17 +345,18 @@ if want rt100; then
 fi
 if want rtmax; then
     largest=0
-    for n in 100 200 300 400 500; do
+    for n in 20 40 60 80 100; do
         cfg="$OUT/swarm$n.yaml"
-        python3 "$ROOT/scripts/gen_swarm_formation.py" --clusters $((n / 10)) --size 10 \
+        python3 "$ROOT/scripts/gen_swarm_formation.py" --clusters $((n / 5)) --size 5 \
             --radius $((n / 6 + 5)) >"$cfg" || die "gen_swarm_formation.py failed"
         realtime_many "$cfg" config/gains_paper.yaml converge $((n / 10)) "$n" "rtmax$n"
         o=$(median <"$OUT/rtmax$n.over")
-        row "real time N=$n (swarm of $((n / 10)) clusters, 100 Hz, 10 processes, ${RT_SECONDS} s): overruns, latency p99, agent CPU" \
+        row "real time N=$n (swarm of $((n / 5)) clusters of 5, 100 Hz, 10 processes, ${RT_SECONDS} s): overruns, latency p99, agent CPU" \
             "-" "$o %, p99 $(median <"$OUT/rtmax$n.p99") us, $(median <"$OUT/rtmax$n.cpu") %" "$(range <"$OUT/rtmax$n.over")"
-        if awk -v v="$o" 'BEGIN{exit !(v != "n/a" && v < 1)}'; then largest=$n; else break; fi
+        p99=$(median <"$OUT/rtmax$n.p99")
+        if awk -v v="$o" -v p="$p99" 'BEGIN{exit !(v != "n/a" && v < 1 && p != "n/a" && p <= 5000)}'; then largest=$n; else break; fi
     done
-    row "largest N holding 100 Hz (< 1 % overruns) with 10 agent processes" "-" "$largest" "-"
+    row "largest N holding 100 Hz (< 1 % overruns, latency p99 <= 5 ms) with 10 agent processes" "-" "$largest" "-"
 fi
 
 # drop $1 % of the DDS datagrams arriving in this namespace (0: none)
