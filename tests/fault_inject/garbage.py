@@ -4,7 +4,7 @@ An independent DDS stack (Eclipse Cyclone DDS through its Python binding, the `c
 wheel with libddsc) joins a running formation and
 
   * publishes garbage on our topic names with our types (the IDL of
-    tests/cyclone_interop/cyclone_check.py): NaN, inf, 1e308 where it overflows a norm, stamps
+    tests/cyclone_interop/ros_dds.py): NaN, inf, 1e308 where it overflows a norm, stamps
     far in the future / negative / not normalized / off the sample grid, a wrong frame_id;
   * publishes on three of our topics under our DDS type name but with another layout (a
     `sequence<octet>`, so the bytes after the first four are ours): truncated CDR, a string
@@ -46,7 +46,7 @@ from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
-from cyclone_check import (  # noqa: E402  (the ROS 2 types as rosidl names them for DDS)
+from ros_dds import (  # noqa: E402  (the ROS 2 types as rosidl names them for DDS)
     Accel, AccelStamped, Clock, Header, Odometry, Point, Pose, PoseWithCovariance, Quaternion,
     SteeringCommand, Time, Twist, TwistWithCovariance, Vector3, Vector3Stamped, XCDR1, CLOCK,
 )
