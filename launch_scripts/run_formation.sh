@@ -162,7 +162,8 @@ respawn() { # name
     local name="$1"
     RESPAWNS[$name]=$(( ${RESPAWNS[$name]:-0} + 1 ))
     echo "run_formation: === respawn $(( RESPAWNS[$name] )) of $name after ${RESPAWN_DELAY} s ===" >>"$OUT/logs/$name.log"
-    eval "${CMD[$name]}" >>"$OUT/logs/$name.log" 2>&1 &
+    # exec: the background subshell becomes the node, so $! is the node (stop_all signals it)
+    eval "exec ${CMD[$name]}" >>"$OUT/logs/$name.log" 2>&1 &
     local pid=$!
     NAME[$pid]="$name"
     PIDS+=("$pid")
