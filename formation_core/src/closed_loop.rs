@@ -163,6 +163,41 @@ pub fn modal_block(lambda: C64, c: &Controller) -> DMatrix<f64> {
     linalg::realify_parts(&re, &build(lambda.im, false))
 }
 
+/// `M_tau(lambda)`: the modal block with a first-order actuator lag `a' = (u - a) / tau` between
+/// the commanded acceleration `u = K xi + lambda H p` and the applied one `a` (a robot whose own
+/// velocity loop responds in `tau` seconds). State `(p, v, a, xi)`, size `3n + q` (realified to
+/// twice that when lambda is complex); affine in (F, G, K, H) as `M(lambda)` is. `tau == 0` is
+/// the ideal double integrator, [`modal_block`] itself.
+pub fn modal_block_lag(lambda: C64, c: &Controller, tau: f64) -> DMatrix<f64> {
+    if tau == 0.0 {
+        return modal_block(lambda, c);
+    }
+    let (n, q) = (c.dof(), c.order());
+    let s = 3 * n + q;
+    let build = |lam: f64, with_ident: bool| {
+        let mut m = DMatrix::zeros(s, s);
+        if with_ident {
+            m.view_mut((0, n), (n, n))
+                .copy_from(&DMatrix::identity(n, n));
+            m.view_mut((n, 2 * n), (n, n))
+                .copy_from(&DMatrix::identity(n, n));
+            m.view_mut((2 * n, 2 * n), (n, n))
+                .copy_from(&(DMatrix::identity(n, n) * (-1.0 / tau)));
+            m.view_mut((2 * n, 3 * n), (n, q)).copy_from(&(&c.k / tau));
+            m.view_mut((3 * n, 3 * n), (q, q)).copy_from(&c.f);
+        }
+        m.view_mut((2 * n, 0), (n, n))
+            .copy_from(&(&c.h * (lam / tau)));
+        m.view_mut((3 * n, 0), (q, n)).copy_from(&(&c.g * lam));
+        m
+    };
+    let re = build(lambda.re, true);
+    if lambda.im == 0.0 {
+        return re;
+    }
+    linalg::realify_parts(&re, &build(lambda.im, false))
+}
+
 /// Groups eigenvalues into distinct modes: conjugate pairs kept once (Im > 0), repeated values
 /// merged (relative tolerance 1e-8), near-real values snapped to real.
 pub fn group_modes(ev: &[C64], scale: f64) -> Vec<LaplacianMode> {
@@ -235,6 +270,43 @@ mod tests {
         let k = DMatrix::from_row_slice(1, 3, &[seed[5], seed[6], seed[7]]);
         let h = DMatrix::from_row_slice(1, 1, &[seed[8]]);
         Controller::new(f, g, k, h, "prop").unwrap()
+    }
+
+    #[test]
+    fn lag_block_poles_are_the_roots_of_the_lagged_characteristic_polynomial() {
+        // SISO: s^2 (tau s + 1) den(s) - lambda num(s) = 0, for real and complex lambda
+        let (num, den) = ([-84.88, -86.5776, -35.6496], [1.0, 10.2, 41.61, 0.0]);
+        let c = crate::lti::controller_from_tf(&num, &den, "t").unwrap();
+        let horner = |p: &[f64], z: C64| p.iter().fold(C64::new(0.0, 0.0), |acc, &k| acc * z + k);
+        for lambda in [C64::new(1.0, 0.0), C64::new(1.5, 0.866)] {
+            for tau in [0.05, 0.1] {
+                let m = modal_block_lag(lambda, &c, tau);
+                assert_eq!(m.nrows(), if lambda.im == 0.0 { 6 } else { 12 });
+                let ev = linalg::eigenvalues(&m).unwrap();
+                for z in &ev {
+                    // realified blocks also hold the conjugate mode's poles
+                    let lam = if z.im * lambda.im >= 0.0 || lambda.im == 0.0 {
+                        [lambda, lambda.conj()]
+                    } else {
+                        [lambda.conj(), lambda]
+                    };
+                    let res = lam
+                        .iter()
+                        .map(|l| {
+                            (z * z * (z * tau + 1.0) * horner(&den, *z) - l * horner(&num, *z))
+                                .norm()
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    let scale = 1.0 + z.norm().powi(6);
+                    assert!(
+                        res / scale < 1e-9,
+                        "lambda {lambda} tau {tau} pole {z}: {res}"
+                    );
+                }
+            }
+            // tau = 0 is the ideal block
+            assert_eq!(modal_block_lag(lambda, &c, 0.0), modal_block(lambda, &c));
+        }
     }
 
     fn same_multiset(a: &[C64], b: &[C64], tol: f64) -> bool {
