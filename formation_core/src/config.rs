@@ -142,6 +142,18 @@ pub struct RawSynthesis {
     /// Margin of the strict LMIs (`<= -margin I`), relative to the scaled LMI.
     #[serde(default = "default_margin")]
     pub lmi_margin: f64,
+    /// Actuator lags tau (s) the controller is certified for at once (default `[0.0]`).
+    #[serde(default)]
+    pub actuator_lags: Option<Vec<f64>>,
+    /// Bound h on the feedthrough, `|H| <= h` (spectral norm).
+    #[serde(default)]
+    pub max_feedthrough: Option<f64>,
+    /// Extra sensing graphs (N x N weights) the controller is certified for.
+    #[serde(default)]
+    pub graphs: Vec<Vec<Vec<f64>>>,
+    /// `none` (default) or `single_edge_loss`.
+    #[serde(default)]
+    pub robust: Option<String>,
 }
 
 fn yes() -> bool {
@@ -450,6 +462,23 @@ pub struct SynthesisSpec {
     pub check_dt: f64,
     /// LMI margin.
     pub lmi_margin: f64,
+    /// Actuator lags tau >= 0 (s), each adding its modal blocks; `[0.0]` is the ideal plant.
+    pub actuator_lags: Vec<f64>,
+    /// Bound h > 0 on `|H|` (spectral norm), if any.
+    pub max_feedthrough: Option<f64>,
+    /// Extra sensing graphs (same N as `weights`, each with a directed spanning tree).
+    pub graphs: Vec<SensingGraph>,
+    /// Graphs added automatically.
+    pub robust: Robust,
+}
+
+/// Graphs added to the synthesis set automatically (`synthesis.robust`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Robust {
+    /// None.
+    None,
+    /// Every graph obtained by removing one sensing edge that keeps a directed spanning tree.
+    SingleEdgeLoss,
 }
 
 /// Validated pilot.
@@ -770,6 +799,12 @@ impl Formation {
             .synthesis
             .as_ref()
             .map(|s| synthesis(s, source, raw.sample_time))
+            .transpose()?
+            .map(|mut spec| {
+                let s = raw.synthesis.as_ref().expect("synthesis section present");
+                set_spec(&mut spec, s, source, n_agents)?;
+                Ok::<_, CoreError>(spec)
+            })
             .transpose()?;
         let integral = synthesis.as_ref().is_none_or(|s| s.integral_action);
         let initial_controller = raw
@@ -929,6 +964,80 @@ fn check_tf_order(den: &[f64], source: &str, field: &str) -> Result<()> {
     Ok(())
 }
 
+/// Validates the set keys of `synthesis` (issue 11 parts 2-3): `actuator_lags`,
+/// `max_feedthrough`, `graphs`, `robust`.
+fn set_spec(spec: &mut SynthesisSpec, s: &RawSynthesis, source: &str, n: usize) -> Result<()> {
+    if let Some(lags) = &s.actuator_lags {
+        if lags.is_empty() {
+            return Err(CoreError::config(
+                source,
+                "synthesis.actuator_lags",
+                "must not be empty (omit it for the ideal plant, [0.0])",
+            ));
+        }
+        for (k, &t) in lags.iter().enumerate() {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(CoreError::config(
+                    source,
+                    format!("synthesis.actuator_lags[{k}]"),
+                    format!("must be finite and >= 0 s, got {t}"),
+                ));
+            }
+        }
+        spec.actuator_lags = lags.clone();
+    }
+    if let Some(h) = s.max_feedthrough {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(CoreError::config(
+                source,
+                "synthesis.max_feedthrough",
+                format!("must be finite and > 0, got {h}"),
+            ));
+        }
+        spec.max_feedthrough = Some(h);
+    }
+    for (k, rows) in s.graphs.iter().enumerate() {
+        let field = format!("synthesis.graphs[{k}]");
+        let w = matrix(rows, source, &field, Some(n), Some(n)).map_err(|e| match e {
+            CoreError::Config {
+                file,
+                field: f,
+                msg,
+            } if f == field || f.starts_with(&field) => CoreError::Config {
+                file,
+                field: f,
+                msg: format!("{msg} (the main `weights` have N = {n} agents)"),
+            },
+            other => other,
+        })?;
+        let g = SensingGraph::new(w, source).map_err(|e| match e {
+            CoreError::Config {
+                file,
+                field: f,
+                msg,
+            } => CoreError::Config {
+                file,
+                field: format!("{field}{}", f.strip_prefix("weights").unwrap_or(&f)),
+                msg,
+            },
+            other => CoreError::config(source, field.clone(), other.to_string()),
+        })?;
+        spec.graphs.push(g);
+    }
+    spec.robust = match s.robust.as_deref() {
+        None | Some("none") => Robust::None,
+        Some("single_edge_loss") => Robust::SingleEdgeLoss,
+        Some(other) => {
+            return Err(CoreError::config(
+                source,
+                "synthesis.robust",
+                format!("must be `none` or `single_edge_loss`, got `{other}`"),
+            ))
+        }
+    };
+    Ok(())
+}
+
 fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
     let f = |x: &str| format!("synthesis.{x}");
     if s.order == 0 || s.order > 20 {
@@ -1067,6 +1176,10 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
         refine,
         check_dt,
         lmi_margin: s.lmi_margin,
+        actuator_lags: vec![0.0],
+        max_feedthrough: None,
+        graphs: Vec::new(),
+        robust: Robust::None,
     })
 }
 

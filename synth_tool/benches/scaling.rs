@@ -171,6 +171,10 @@ fn main() {
                     refine: None,
                     check_dt: 0.01,
                     lmi_margin: 1e-7,
+                    actuator_lags: vec![0.0],
+                    max_feedthrough: None,
+                    graphs: Vec::new(),
+                    robust: formation_core::config::Robust::None,
                 };
                 let blocks = lmi::blocks(&model, &space, form);
                 let t = Instant::now();

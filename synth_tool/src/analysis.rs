@@ -68,6 +68,9 @@ pub struct AnalysisReport {
     pub fingerprint_matches: Option<bool>,
     /// Sampled-data poles (ln z / dt) at `sampled_dt`, when requested.
     pub sampled: Option<SampledCheck>,
+    /// Figures per graph and lag and the worst over the set, when the formation file has
+    /// `synthesis.graphs`, `robust` or `actuator_lags` ([`crate::robust`]).
+    pub set: Option<crate::robust::SetReport>,
 }
 
 /// Sampled-data check at a deployment rate.
@@ -138,6 +141,10 @@ pub fn analyze(
         }
         None => None,
     };
+    let set = crate::robust::BlockSet::from_formation(formation)?;
+    let set = (!set.is_plain())
+        .then(|| crate::robust::analyze_set(&set, c, &formation.shape))
+        .transpose()?;
     Ok(AnalysisReport {
         agents: formation.agents(),
         dof: formation.dof,
@@ -166,6 +173,7 @@ pub fn analyze(
         graph_fingerprint: formation.graph.fingerprint(),
         fingerprint_matches: fingerprint.map(|f| f == formation.graph.fingerprint()),
         sampled,
+        set,
     })
 }
 
@@ -338,6 +346,9 @@ pub fn render_text(r: &AnalysisReport) -> String {
             "sampled-data check at dt = {} s: dominant {:.4}, worst damping {:.4}, in regions: {:?}",
             sd.dt, sd.dominant_pole_real, sd.worst_damping, sd.in_regions
         );
+    }
+    if let Some(set) = &r.set {
+        s.push_str(&crate::robust::render_text(set));
     }
     s
 }

@@ -18,7 +18,7 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use crate::error::{Result, SynthError};
-use crate::lmi::{AffineBlock, Lyapunov, ParamSpace, SdpBackend};
+use crate::lmi::{AffineBlock, FeedthroughBound, Lyapunov, ParamSpace, SdpBackend};
 
 /// One accepted (or rejected) shaping iteration, for reports and plots.
 #[derive(Debug, Clone, Serialize)]
@@ -449,6 +449,11 @@ impl<'a> State<'a> {
         let mut t = family.start();
         let mut step = leg.step;
         let first = self.history.len();
+        // `synthesis.max_feedthrough`: a constraint of every SDP and of every acceptance
+        let bound = spec
+            .max_feedthrough
+            .map(|h| FeedthroughBound::new(self.space, h));
+        let feed_ok = |th: &[f64]| bound.as_ref().is_none_or(|b| b.excess(th) <= 0.0);
         for k in 0..sh.max_iterations {
             let outer = first + k;
             self.stats.outer_iterations += 1;
@@ -477,7 +482,14 @@ impl<'a> State<'a> {
                 let use_r = self.force_r || maxmod > 0.5 * cand_region.r();
                 let active = active_blocks(self.blocks, &theta_k, &cand_region);
                 let out = if active.len() == self.blocks.len() {
-                    backend.ccl_step(self.blocks, &cand_region, &lin_k, spec.lmi_margin, use_r)
+                    backend.ccl_step_bounded(
+                        self.blocks,
+                        &cand_region,
+                        &lin_k,
+                        spec.lmi_margin,
+                        use_r,
+                        bound.as_ref(),
+                    )
                 } else {
                     let sub: Vec<AffineBlock> =
                         active.iter().map(|&i| self.blocks[i].clone()).collect();
@@ -485,8 +497,14 @@ impl<'a> State<'a> {
                         p: active.iter().map(|&i| lin_k.p[i].clone()).collect(),
                         q: active.iter().map(|&i| lin_k.q[i].clone()).collect(),
                     };
-                    let mut out =
-                        backend.ccl_step(&sub, &cand_region, &sub_lin, spec.lmi_margin, use_r);
+                    let mut out = backend.ccl_step_bounded(
+                        &sub,
+                        &cand_region,
+                        &sub_lin,
+                        spec.lmi_margin,
+                        use_r,
+                        bound.as_ref(),
+                    );
                     // the inactive blocks keep their linearization point
                     out.lyap = out.lyap.map(|ly| {
                         let mut full = lin_k.clone();
@@ -526,12 +544,14 @@ impl<'a> State<'a> {
                 // The nonconvex condition itself: the candidate's poles strictly in the target
                 // region (margin 1e-6 r, so that a certificate with margin exists).
                 let inside = all_inside(&cand_region, &poles);
-                if inside && f_ok {
+                if inside && f_ok && feed_ok(&out.theta) {
                     accepted = Some((out.theta, ly, poles));
                     break;
                 }
                 if sh.extrapolate {
-                    if let Some(hit) = self.extrapolate(&theta_k, &out.theta, &cand_region) {
+                    if let Some(hit) =
+                        self.extrapolate(&theta_k, &out.theta, &cand_region, &feed_ok)
+                    {
                         self.stats.extrapolated += 1;
                         accepted = Some(hit);
                         break;
@@ -624,9 +644,14 @@ impl<'a> State<'a> {
         prev: &[f64],
         cur: &[f64],
         region: &Region,
+        feed_ok: &dyn Fn(&[f64]) -> bool,
     ) -> Option<(Vec<f64>, Lyapunov, Vec<C64>)> {
         for a in [1.0, 2.0, 4.0, 8.0] {
             let th: Vec<f64> = cur.iter().zip(prev).map(|(c, p)| c + a * (c - p)).collect();
+            if !feed_ok(&th) {
+                // further along the line |H| only grows past the bound (convexity)
+                return None;
+            }
             let Ok(poles) = block_poles(self.blocks, &th) else {
                 return None;
             };

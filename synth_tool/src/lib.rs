@@ -15,6 +15,7 @@ pub mod lmi;
 pub mod output;
 pub mod refine;
 pub mod report;
+pub mod robust;
 pub mod sampled;
 pub mod synth;
 

@@ -149,26 +149,36 @@ impl AffineBlock {
     }
 }
 
+/// The affine block of a matrix function `f` of the controller that is affine in the free
+/// parameters of `space` (a modal block, continuous or sampled, or a reduced realization):
+/// `a0 = f(fixed part)`, `ai = f(controller(e_i)) - a0`.
+pub fn affine_block(
+    space: &ParamSpace,
+    f: &dyn Fn(&Controller) -> DMatrix<f64>,
+    label: String,
+) -> AffineBlock {
+    let c0 = space.fixed();
+    let a0 = f(&c0);
+    let ai = (0..space.len())
+        .map(|k| {
+            let mut e = vec![0.0; space.len()];
+            e[k] = 1.0;
+            // controller(e_k) includes the fixed part, and f is affine: the difference is
+            // the linear term of parameter k
+            f(&space.controller(&e)) - &a0
+        })
+        .collect();
+    AffineBlock { a0, ai, label }
+}
+
 /// The blocks whose spectra are the formation poles, affine in the parameters.
 pub fn blocks(
     model: &FormationModel,
     space: &ParamSpace,
     formulation: Formulation,
 ) -> Vec<AffineBlock> {
-    let build = |f: &dyn Fn(&Controller) -> DMatrix<f64>, label: String| {
-        let c0 = space.fixed();
-        let a0 = f(&c0);
-        let ai = (0..space.len())
-            .map(|k| {
-                let mut e = vec![0.0; space.len()];
-                e[k] = 1.0;
-                // controller(e_k) includes the fixed part, and f is affine: the difference is
-                // the linear term of parameter k
-                f(&space.controller(&e)) - &a0
-            })
-            .collect();
-        AffineBlock { a0, ai, label }
-    };
+    let build =
+        |f: &dyn Fn(&Controller) -> DMatrix<f64>, label: String| affine_block(space, f, label);
     match formulation {
         Formulation::Modal => model
             .modes
@@ -241,8 +251,64 @@ impl SdpOutcome {
     }
 }
 
+/// `synthesis.max_feedthrough`: the convex constraint `|H| <= h` (spectral norm) on the
+/// decision variables, `[[h I, H], [H^T, h I]] >= 0`; for a SISO design the two linear
+/// inequalities `-h <= H <= h`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeedthroughBound {
+    /// The bound h > 0.
+    pub h: f64,
+    /// Axes n (H is n x n).
+    pub n: usize,
+    /// `cols[i][j]`: the parameter index of `H(i, j)`.
+    pub cols: Vec<Vec<usize>>,
+}
+
+impl FeedthroughBound {
+    /// The bound `h` on the H entries of `space` (all of them are free parameters).
+    pub fn new(space: &ParamSpace, h: f64) -> Self {
+        let n = space.n;
+        let mut cols = vec![vec![usize::MAX; n]; n];
+        for (k, &(m, i, j)) in space.free.iter().enumerate() {
+            if m == 3 {
+                cols[i][j] = k;
+            }
+        }
+        FeedthroughBound { h, n, cols }
+    }
+
+    /// `|H| - h` for the controller of `theta` (spectral norm; `<= 0` when the bound holds).
+    pub fn excess(&self, theta: &[f64]) -> f64 {
+        let hm = DMatrix::from_fn(self.n, self.n, |i, j| theta[self.cols[i][j]]);
+        feedthrough_norm(&hm) - self.h
+    }
+}
+
+/// Spectral norm `|H|` (largest singular value; `|H|` itself for SISO).
+pub fn feedthrough_norm(h: &DMatrix<f64>) -> f64 {
+    if h.len() == 1 {
+        return h[(0, 0)].abs();
+    }
+    h.singular_values().iter().copied().fold(0.0, f64::max)
+}
+
 /// Anything that solves the CCL step SDP (Clarabel in production; a failing wrapper in tests).
 pub trait SdpBackend {
+    /// [`SdpBackend::ccl_step`] with the feedthrough bound as a constraint of the SDP. The
+    /// default ignores the bound (the caller still tests it on every candidate).
+    fn ccl_step_bounded(
+        &mut self,
+        blocks: &[AffineBlock],
+        region: &Region,
+        lin: &Lyapunov,
+        margin: f64,
+        use_r: bool,
+        bound: Option<&FeedthroughBound>,
+    ) -> SdpOutcome {
+        let _ = bound;
+        self.ccl_step(blocks, region, lin, margin, use_r)
+    }
+
     /// Solves one CCL step: minimise (40) at the linearization point `lin` subject to (37)
     /// and (39) for `region`. With `use_r == false` the bandwidth disc `D(0, r)` is left out of
     /// the SDP (its P, Q are returned unchanged from `lin`): the caller does so only while no
@@ -295,6 +361,43 @@ impl Builder {
             b: Vec::new(),
             cones: Vec::new(),
             offset: 0,
+        }
+    }
+    /// A nonnegative cone of `d` rows; row `k` is `b_k - (A x)_k >= 0`.
+    fn open_nonneg(&mut self, d: usize) -> usize {
+        let o = self.offset;
+        self.cones.push(SupportedConeT::NonnegativeConeT(d));
+        self.offset += d;
+        self.b.resize(self.offset, 0.0);
+        o
+    }
+    /// Row `row` of a nonnegative cone gets `coef * x[col]`.
+    fn lin(&mut self, row: usize, col: usize, coef: f64) {
+        self.rows.push(row);
+        self.cols.push(col);
+        self.vals.push(-coef);
+    }
+    /// `|H| <= h` as constraints on the parameter columns.
+    fn feedthrough(&mut self, bound: &FeedthroughBound) {
+        if bound.n == 1 {
+            // h - H >= 0, h + H >= 0
+            let o = self.open_nonneg(2);
+            let col = bound.cols[0][0];
+            self.lin(o, col, -1.0);
+            self.lin(o + 1, col, 1.0);
+            self.b[o] = bound.h;
+            self.b[o + 1] = bound.h;
+            return;
+        }
+        let n = bound.n;
+        let o = self.open(2 * n);
+        for k in 0..2 * n {
+            self.cst(o, k, k, bound.h);
+        }
+        for i in 0..n {
+            for j in 0..n {
+                self.var(o, i, n + j, bound.cols[i][j], 1.0);
+            }
         }
     }
     fn open(&mut self, d: usize) -> usize {
@@ -384,6 +487,18 @@ impl SdpBackend for Clarabel {
         margin: f64,
         use_r: bool,
     ) -> SdpOutcome {
+        self.ccl_step_bounded(blocks, region, lin, margin, use_r, None)
+    }
+
+    fn ccl_step_bounded(
+        &mut self,
+        blocks: &[AffineBlock],
+        region: &Region,
+        lin: &Lyapunov,
+        margin: f64,
+        use_r: bool,
+        bound: Option<&FeedthroughBound>,
+    ) -> SdpOutcome {
         let nth = blocks.first().map_or(0, |b| b.ai.len());
         // variable layout
         let mut base = Vec::new(); // base[b][l] = (pbase, qbase)
@@ -453,6 +568,9 @@ impl SdpBackend for Clarabel {
                     bld.cst(o, i, m + i, 1.0);
                 }
             }
+        }
+        if let Some(bound) = bound {
+            bld.feedthrough(bound);
         }
         let (status, x, obj, iters, time, ncones) = solve(n_var, cost, bld, self.verbose);
         let usable = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)

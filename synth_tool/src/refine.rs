@@ -27,7 +27,7 @@ use formation_core::{Controller, Region};
 
 use crate::ccl::{self, Iteration};
 use crate::error::Result;
-use crate::lmi::{AffineBlock, ParamSpace};
+use crate::lmi::{AffineBlock, FeedthroughBound, ParamSpace};
 
 /// Result of the refinement.
 #[derive(Debug, Clone)]
@@ -89,6 +89,7 @@ pub fn best_disc(poles: &[C64], zeta: f64) -> Option<f64> {
 
 /// Per-constraint normalised violations for decay target `d`: `Re z <= -d`,
 /// `damping(z) >= zeta + 1e-3`, `|z| <= 0.98 r` for every pole, and `max Re eig(F~) <= -0.05`.
+/// With `synthesis.max_feedthrough: h`, also `|H| <= 0.999 h` (normalised by h).
 /// All negative means every constraint holds with margin.
 fn violations(
     space: &ParamSpace,
@@ -97,6 +98,7 @@ fn violations(
     d: f64,
     zeta: f64,
     r: f64,
+    bound: Option<&FeedthroughBound>,
 ) -> Option<Vec<f64>> {
     let poles = ccl::block_poles(blocks, theta).ok()?;
     let mut v = Vec::with_capacity(3 * poles.len() + 1);
@@ -109,6 +111,9 @@ fn violations(
     let c = space.controller(theta);
     let fab = formation_core::poles::non_integrator_abscissa(&c).ok()?;
     v.push((fab + 0.05) / 10.0);
+    if let Some(b) = bound {
+        v.push((b.excess(theta) + 1e-3 * b.h) / b.h);
+    }
     v.iter().all(|x| x.is_finite()).then_some(v)
 }
 
@@ -197,7 +202,8 @@ fn bfgs(
 }
 
 /// Runs the refinement from `start` (whose poles lie in `region`) with damping floor `zeta`,
-/// keeping `region.r()`.
+/// keeping `region.r()` and, when given, `|H| <= max_feedthrough`.
+#[allow(clippy::too_many_arguments)]
 pub fn refine(
     space: &ParamSpace,
     blocks: &[AffineBlock],
@@ -205,9 +211,12 @@ pub fn refine(
     region: Region,
     zeta: f64,
     max_iterations: usize,
+    max_feedthrough: Option<f64>,
     progress: ccl::Progress<'_>,
     t0: Instant,
 ) -> Result<RefineResult> {
+    let bound = max_feedthrough.map(|h| FeedthroughBound::new(space, h));
+    let bound = bound.as_ref();
     let t1 = Instant::now();
     let r = region.r();
     let theta0 = space.theta(start);
@@ -220,14 +229,14 @@ pub fn refine(
     let mut evals = 0usize;
     // minimise the smooth maximum of the violations at decay target d from theta
     let search = |th0: &[f64], d: f64, evals: &mut usize| -> (Vec<f64>, f64) {
-        let exact = |x: &[f64]| max_violation(&violations(space, blocks, x, d, zeta, r));
+        let exact = |x: &[f64]| max_violation(&violations(space, blocks, x, d, zeta, r, bound));
         let mut x = th0.to_vec();
         let mut best = (x.clone(), exact(&x));
         for tau in [0.05, 0.02, 0.008, 0.003] {
             let mut count = 0usize;
             let mut f = |xx: &[f64]| {
                 count += 1;
-                violations(space, blocks, xx, d, zeta, r)
+                violations(space, blocks, xx, d, zeta, r, bound)
                     .map_or(f64::INFINITY, |v| soft_max(&v, tau))
             };
             let mut done = |xx: &[f64]| exact(xx) < -0.005;

@@ -35,6 +35,13 @@ pub struct SynthOutput {
     pub formulation: Formulation,
     /// Full history (CCL then refinement).
     pub history: Vec<Iteration>,
+    /// Figures over the set of graphs and lags (when the set is more than the formation's
+    /// graph at lag 0; [`crate::robust`]).
+    pub set: Option<crate::robust::SetReport>,
+    /// Peak |u| of every scenario of the formation file with the final gains.
+    pub peak_commands: Vec<crate::robust::PeakCommand>,
+    /// What was done to the initial controller for `max_feedthrough` (None: nothing needed).
+    pub feedthrough_note: Option<String>,
 }
 
 /// Options that the command line may override.
@@ -78,7 +85,10 @@ pub fn synthesize(
     }
     let model = FormationModel::new(&formation.graph)?;
     let space = ParamSpace::new(n, initial.order(), spec.integral_action);
-    let blocks = lmi::blocks(&model, &space, formulation);
+    let set = crate::robust::BlockSet::from_formation(formation)?;
+    let blocks = set.blocks(&space, formulation)?;
+    let (initial, feedthrough_note) =
+        crate::robust::fit_feedthrough(&initial, spec.max_feedthrough, &blocks, &space, &region0)?;
     let ccl_res = ccl::run_ccl(
         &model, &space, &blocks, &spec, &initial, region0, backend, progress,
     )?;
@@ -106,6 +116,7 @@ pub fn synthesize(
             region,
             zeta,
             rspec.shaping.max_iterations,
+            spec.max_feedthrough,
             progress,
             t0,
         )?;
@@ -127,7 +138,19 @@ pub fn synthesize(
     let poles = model.formation_poles(&controller)?;
     let analysis = PoleAnalysis::new(poles, &controller)?;
     let mats = ccl::block_matrices(&blocks, &space, &controller);
-    let certificate = certify::certify(&mats, &region, &analysis.poles);
+    // the certificate covers every block of the set, and so does the pole test
+    let set_poles = ccl::block_poles(&blocks, &space.theta(&controller))?;
+    let certificate = certify::certify(&mats, &region, &set_poles);
+    let set_report = if set.is_plain() {
+        None
+    } else {
+        Some(crate::robust::analyze_set(
+            &set,
+            &controller,
+            &formation.shape,
+        )?)
+    };
+    let peak_commands = crate::robust::peak_commands(formation, &controller)?;
     let dt = ov.dt.unwrap_or(spec.check_dt);
     let sp = crate::sampled::sampled_poles(&model, &controller, dt)?;
     let spa = PoleAnalysis::new(sp, &controller)?;
@@ -151,5 +174,8 @@ pub fn synthesize(
         seconds: t0.elapsed().as_secs_f64(),
         formulation,
         history,
+        set: set_report,
+        peak_commands,
+        feedthrough_note,
     })
 }
