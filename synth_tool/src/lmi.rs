@@ -379,20 +379,22 @@ impl Builder {
     }
     /// `|H| <= h` as constraints on the parameter columns.
     fn feedthrough(&mut self, bound: &FeedthroughBound) {
+        // a hair inside the bound: the solver's solution then satisfies `|H| <= h` exactly
+        let h = bound.h * (1.0 - 1e-6);
         if bound.n == 1 {
             // h - H >= 0, h + H >= 0
             let o = self.open_nonneg(2);
             let col = bound.cols[0][0];
             self.lin(o, col, -1.0);
             self.lin(o + 1, col, 1.0);
-            self.b[o] = bound.h;
-            self.b[o + 1] = bound.h;
+            self.b[o] = h;
+            self.b[o + 1] = h;
             return;
         }
         let n = bound.n;
         let o = self.open(2 * n);
         for k in 0..2 * n {
-            self.cst(o, k, k, bound.h);
+            self.cst(o, k, k, h);
         }
         for i in 0..n {
             for j in 0..n {

@@ -74,6 +74,10 @@ fn round(x: f64, d: i32) -> f64 {
 /// JSON of a whole run (history, statistics, certificate, sampled-data check).
 pub fn run_json(res: &SynthOutput) -> serde_json::Value {
     json!({
+        "set": res.set,
+        "peak_commands": res.peak_commands,
+        "feedthrough": crate::lmi::feedthrough_norm(&res.controller.h),
+        "feedthrough_note": res.feedthrough_note,
         "region": [res.region.r(), res.region.qc(), res.region.rho()],
         "sigma": res.region.sigma(),
         "damping_floor": res.damping_floor,
