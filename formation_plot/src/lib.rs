@@ -6,15 +6,15 @@
 //! data always gives the same bytes (every number has a fixed precision; nothing depends on
 //! hash order or the clock).
 //!
-//! * [`numbers`]: number formatting ([`num`], [`short`], [`sci`], [`coord`]) and [`xml_escape`];
-//! * [`ticks`]: data ranges ([`finite_range`], [`padded_range`]) and "nice" axis ticks
+//! * [`numbers`] — number formatting ([`num`], [`short`], [`sci`], [`coord`]) and [`xml_escape`];
+//! * [`ticks`] — data ranges ([`finite_range`], [`padded_range`]) and "nice" axis ticks
 //!   ([`nice_ticks`], [`tick_label`]);
-//! * [`frame`]: the data-to-pixel map of a plot area ([`Frame`], equal scales with
+//! * [`frame`] — the data-to-pixel map of a plot area ([`Frame`], equal scales with
 //!   [`Frame::fit_equal`]);
-//! * [`svg`]: SVG primitives (document, line, text, clip path, grid and axes) and the line and
+//! * [`svg`] — SVG primitives (document, line, text, clip path, grid and axes) and the line and
 //!   scatter building blocks ([`path_data`], [`polyline`], [`series`], [`dots`], [`legend_box`],
 //!   [`sample_indices`]);
-//! * [`check`]: a small well-formedness checker of the SVG text, for tests.
+//! * [`check`] — a small well-formedness checker of the SVG text, for tests.
 //!
 //! ## The policy every figure follows
 //!

@@ -27,9 +27,9 @@ use formation_core::{Controller, FormationModel, C64};
 use serde_json::{json, Value};
 
 use crate::error::{Result, SynthError};
-use crate::report::{
-    clip_rect, draw_axes, draw_grid, line, nice_ticks, num, padded_range, path_data, svg_open,
-    text, Frame,
+use formation_plot::{
+    clip_rect, draw_axes, draw_grid, line, nice_ticks, num, padded_range, polyline, sci, svg_close,
+    svg_open, text, Frame,
 };
 
 /// The agent the errors are taken relative to (agent 1 of the paper, 0-based).
@@ -267,10 +267,7 @@ fn panel(
     draw_grid(s, f, &tx, &ty);
     let _ = writeln!(s, r#"<g clip-path="url(#{id}-area)">"#);
     for cv in curves {
-        let d = path_data(&cv.pts, |x, y| (f.px(x), f.py(y)));
-        if !d.is_empty() {
-            let _ = writeln!(s, r#"<path d="{d}" fill="none" {}/>"#, cv.attrs);
-        }
+        polyline(s, &f.path(&cv.pts), &cv.attrs);
     }
     let _ = writeln!(s, "</g>");
     draw_axes(s, f, &tx, &ty, "t (s)", ylabel);
@@ -373,8 +370,8 @@ pub fn render_svg(c: &Comparison, formation_name: &str) -> String {
         "settling (2 % of peak): ours {} s, baseline {} s; final error: ours {} m, baseline {} m",
         num(c.ours.figures.settling_time, 2),
         num(c.baseline.figures.settling_time, 2),
-        sci(c.ours.figures.final_error),
-        sci(c.baseline.figures.final_error)
+        sci(c.ours.figures.final_error, 2),
+        sci(c.baseline.figures.final_error, 2)
     );
     text(
         &mut s,
@@ -383,35 +380,23 @@ pub fn render_svg(c: &Comparison, formation_name: &str) -> String {
         r##"text-anchor="middle" font-size="11" fill="#303030""##,
         &figs,
     );
-    let _ = writeln!(s, "</svg>");
+    svg_close(&mut s);
     s
 }
 
-fn sci(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.2e}")
-    } else {
-        num(v, 3)
-    }
-}
-
 /// Writes `compare.json`, `compare_errors.svg` and `compare.csv` into `dir` (created if
-/// missing). Only I/O can fail, reported as [`SynthError::Output`] naming the file.
+/// missing). Only I/O can fail, reported as [`SynthError::Io`] naming the file, with the I/O
+/// error as its source.
 pub fn write(dir: &Path, c: &Comparison, json: &Value, formation_name: &str) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| SynthError::Output {
-        path: dir.display().to_string(),
-        msg: format!("cannot create the output directory: {e}"),
-    })?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| SynthError::io(dir, "cannot create the output directory", e))?;
     let put = |name: &str, text: &str| {
         let p = dir.join(name);
-        std::fs::write(&p, text).map_err(|e| SynthError::Output {
-            path: p.display().to_string(),
-            msg: e.to_string(),
-        })
+        std::fs::write(&p, text).map_err(|e| SynthError::io(&p, "cannot write", e))
     };
-    let text = serde_json::to_string_pretty(json).map_err(|e| SynthError::Output {
+    let text = serde_json::to_string_pretty(json).map_err(|e| SynthError::Json {
         path: dir.join("compare.json").display().to_string(),
-        msg: e.to_string(),
+        source: e,
     })?;
     put("compare.json", &text)?;
     put("compare_errors.svg", &render_svg(c, formation_name))?;
@@ -467,33 +452,11 @@ mod tests {
         (f, c)
     }
 
-    /// Every element closed, in order (no comments or processing instructions are written).
-    fn balanced(svg: &str) -> bool {
-        let mut stack: Vec<&str> = Vec::new();
-        let mut rest = svg;
-        while let Some(i) = rest.find('<') {
-            rest = &rest[i + 1..];
-            let Some(end) = rest.find('>') else {
-                return false;
-            };
-            let tag = &rest[..end];
-            rest = &rest[end + 1..];
-            if let Some(name) = tag.strip_prefix('/') {
-                if stack.pop() != Some(name) {
-                    return false;
-                }
-            } else if !tag.ends_with('/') {
-                stack.push(tag.split_whitespace().next().unwrap_or(""));
-            }
-        }
-        stack.is_empty()
-    }
-
     #[test]
     fn figure_is_well_formed_and_deterministic() {
         let (f, c) = paper_comparison("sim1");
         let a = render_svg(&c, &f.name);
-        assert!(balanced(&a));
+        formation_plot::well_formed(&a).unwrap();
         assert_eq!(a, render_svg(&c, &f.name));
         assert!(a.contains("Fig. 7") && !a.contains("NaN"));
         let j = to_json(&c, "c.yaml", "g.yaml");
