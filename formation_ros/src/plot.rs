@@ -11,10 +11,15 @@
 //! Every data series is one `<path>` with a `class` attribute (`agent`, `edge`, `steering`) and
 //! a `data-series` label, so tests and scripts can count them. At most [`MAX_POINTS`] points
 //! are drawn per series (evenly strided, the last sample always kept).
-
-use std::fmt::Write;
+//!
+//! Ticks, ranges (5 % padding), coordinates (2 decimals) and the SVG primitives are
+//! [`formation_plot`]'s, shared with `synth_tool`'s figures: one policy, stated there.
 
 use formation_core::sim::SimResult;
+use formation_plot::{
+    clip_rect, coord as c, draw_axes, draw_grid, legend_box, nice_ticks, padded_range, series,
+    svg_close, svg_open, Frame, LegendItem, PADDING,
+};
 
 /// The most points drawn per series.
 pub const MAX_POINTS: usize = 1500;
@@ -31,6 +36,14 @@ fn color(i: usize) -> &'static str {
     PALETTE[i % PALETTE.len()]
 }
 
+/// `writeln!` into a `String`, which cannot fail.
+macro_rules! wl {
+    ($dst:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($dst, $($arg)*);
+    }};
+}
+
 /// The three figures (module documentation) as `(file name, SVG text)`.
 pub fn figures(result: &SimResult, title: &str) -> Vec<(&'static str, String)> {
     vec![
@@ -40,279 +53,50 @@ pub fn figures(result: &SimResult, title: &str) -> Vec<(&'static str, String)> {
     ]
 }
 
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
-fn c(v: f64) -> String {
-    let r = (v * 10.0).round() / 10.0;
-    if r == 0.0 {
-        "0".into()
-    } else {
-        format!("{r}")
-    }
-}
-
-/// Indices of the samples drawn: every `stride`-th and the last.
+/// Indices of the samples drawn: every `stride`-th and the last ([`MAX_POINTS`]).
 fn sample_indices(len: usize) -> Vec<usize> {
-    if len == 0 {
-        return Vec::new();
-    }
-    let stride = len.div_ceil(MAX_POINTS).max(1);
-    let mut v: Vec<usize> = (0..len).step_by(stride).collect();
-    if *v.last().expect("non-empty") != len - 1 {
-        v.push(len - 1);
-    }
-    v
+    formation_plot::sample_indices(len, MAX_POINTS)
 }
 
-fn range(vals: impl IntoIterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = vals
-        .into_iter()
-        .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
-    if lo > hi {
-        (0.0, 1.0)
-    } else if hi - lo <= 1e-12 * (1.0 + lo.abs()) {
-        let d = (0.1 * lo.abs()).max(0.05);
-        (lo - d, hi + d)
+/// The clip path and the grid of a panel; its data goes into `<g clip-path="url(#{clip})">`,
+/// then [`finish_panel`] draws the axes over it.
+fn start_panel(s: &mut String, f: &Frame, clip: &str) {
+    let (xt, yt) = panel_ticks(f);
+    clip_rect(s, clip, f);
+    draw_grid(s, f, &xt, &yt);
+    wl!(s, r#"<g clip-path="url(#{clip})">"#);
+}
+
+/// Closes the panel's data group and draws its axes.
+fn finish_panel(s: &mut String, f: &Frame, xlabel: &str, ylabel: &str) {
+    let (xt, yt) = panel_ticks(f);
+    wl!(s, "</g>");
+    draw_axes(s, f, &xt, &yt, xlabel, ylabel);
+}
+
+fn panel_ticks(f: &Frame) -> (formation_plot::Ticks, formation_plot::Ticks) {
+    (
+        nice_ticks(f.x0, f.x1, 8, false),
+        nice_ticks(f.y0, f.y1, 6, false),
+    )
+}
+
+/// One data series: solid 1.8 px, or dashed 1.5 px (the steering point).
+fn line_series(s: &mut String, class: &str, name: &str, col: &str, dashed: bool, d: &str) {
+    let attrs = if dashed {
+        format!(r#"stroke="{col}" stroke-width="1.5" stroke-dasharray="6 4""#)
     } else {
-        let pad = 0.05 * (hi - lo);
-        (lo - pad, hi + pad)
-    }
+        format!(r#"stroke="{col}" stroke-width="1.8""#)
+    };
+    series(s, class, name, d, &attrs);
 }
 
-fn nice_step(raw: f64) -> f64 {
-    if !(raw.is_finite() && raw > 0.0) {
-        return 1.0;
+fn item(label: String, colour: &str, dashed: bool) -> LegendItem {
+    LegendItem {
+        label,
+        colour: colour.into(),
+        dashed,
     }
-    let base = 10f64.powf(raw.log10().floor());
-    let m = raw / base;
-    base * if m < 1.5 {
-        1.0
-    } else if m < 3.0 {
-        2.0
-    } else if m < 7.0 {
-        5.0
-    } else {
-        10.0
-    }
-}
-
-fn ticks(lo: f64, hi: f64, target: f64) -> (f64, Vec<f64>) {
-    let step = nice_step((hi - lo) / target);
-    let mut v = Vec::new();
-    let mut k = (lo / step).ceil();
-    while k * step <= hi + 1e-9 * step && v.len() < 100 {
-        v.push(if k == 0.0 { 0.0 } else { k * step });
-        k += 1.0;
-    }
-    (step, v)
-}
-
-fn label(v: f64, step: f64) -> String {
-    let d = (-(step.log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
-    format!("{v:.d$}")
-}
-
-/// A plot area and its data ranges.
-#[derive(Debug, Clone, Copy)]
-struct Frame {
-    left: f64,
-    top: f64,
-    width: f64,
-    height: f64,
-    x: (f64, f64),
-    y: (f64, f64),
-}
-
-impl Frame {
-    fn px(&self, x: f64) -> f64 {
-        self.left + (x - self.x.0) / (self.x.1 - self.x.0) * self.width
-    }
-    fn py(&self, y: f64) -> f64 {
-        self.top + (self.y.1 - y) / (self.y.1 - self.y.0) * self.height
-    }
-
-    /// The same area with the ranges widened so both axes have the same scale.
-    fn equal(mut self) -> Self {
-        let k = (self.width / (self.x.1 - self.x.0)).min(self.height / (self.y.1 - self.y.0));
-        let (cx, cy) = (0.5 * (self.x.0 + self.x.1), 0.5 * (self.y.0 + self.y.1));
-        let (hx, hy) = (0.5 * self.width / k, 0.5 * self.height / k);
-        self.x = (cx - hx, cx + hx);
-        self.y = (cy - hy, cy + hy);
-        self
-    }
-
-    fn path(&self, pts: impl IntoIterator<Item = (f64, f64)>) -> String {
-        let mut d = String::new();
-        let mut pen = false;
-        for (x, y) in pts {
-            if !(x.is_finite() && y.is_finite()) {
-                pen = false;
-                continue;
-            }
-            let _ = write!(
-                d,
-                "{}{} {}",
-                if pen { "L" } else { "M" },
-                c(self.px(x)),
-                c(self.py(y))
-            );
-            pen = true;
-        }
-        d
-    }
-
-    fn axes(&self, s: &mut String, xlabel: &str, ylabel: &str, clip: &str) {
-        let (xs, xt) = ticks(self.x.0, self.x.1, 8.0);
-        let (ys, yt) = ticks(self.y.0, self.y.1, 6.0);
-        let _ = writeln!(s, r##"<g stroke="#e6e6e6" stroke-width="1">"##);
-        for &x in &xt {
-            let _ = writeln!(
-                s,
-                r#"<line x1="{0}" y1="{1}" x2="{0}" y2="{2}"/>"#,
-                c(self.px(x)),
-                c(self.top),
-                c(self.top + self.height)
-            );
-        }
-        for &y in &yt {
-            let _ = writeln!(
-                s,
-                r#"<line x1="{1}" y1="{0}" x2="{2}" y2="{0}"/>"#,
-                c(self.py(y)),
-                c(self.left),
-                c(self.left + self.width)
-            );
-        }
-        let _ = writeln!(s, "</g>");
-        let _ = writeln!(
-            s,
-            r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#000000"/>"##,
-            c(self.left),
-            c(self.top),
-            c(self.width),
-            c(self.height)
-        );
-        let _ = writeln!(s, r#"<g font-size="11">"#);
-        for &x in &xt {
-            let _ = writeln!(
-                s,
-                r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-                c(self.px(x)),
-                c(self.top + self.height + 16.0),
-                label(x, xs)
-            );
-        }
-        for &y in &yt {
-            let _ = writeln!(
-                s,
-                r#"<text x="{}" y="{}" text-anchor="end">{}</text>"#,
-                c(self.left - 6.0),
-                c(self.py(y) + 4.0),
-                label(y, ys)
-            );
-        }
-        let _ = writeln!(s, "</g>");
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-            c(self.left + self.width / 2.0),
-            c(self.top + self.height + 34.0),
-            xml_escape(xlabel)
-        );
-        let (x, y) = (self.left - 46.0, self.top + self.height / 2.0);
-        let _ = writeln!(
-            s,
-            r#"<text x="{0}" y="{1}" text-anchor="middle" transform="rotate(-90 {0} {1})">{2}</text>"#,
-            c(x),
-            c(y),
-            xml_escape(ylabel)
-        );
-        let _ = writeln!(
-            s,
-            r#"<defs><clipPath id="{clip}"><rect x="{}" y="{}" width="{}" height="{}"/></clipPath></defs>"#,
-            c(self.left),
-            c(self.top),
-            c(self.width),
-            c(self.height)
-        );
-    }
-}
-
-fn open(s: &mut String, w: f64, h: f64, title: &str) {
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(s, "<title>{}</title>", xml_escape(title));
-    let _ = writeln!(
-        s,
-        r##"<rect x="0" y="0" width="{w}" height="{h}" fill="#ffffff"/>"##
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="24" text-anchor="middle" font-size="15" font-weight="bold">{}</text>"#,
-        c(w / 2.0),
-        xml_escape(title)
-    );
-}
-
-/// A legend box at the top right of `f`: `(label, colour, dashed)`.
-fn legend(s: &mut String, f: &Frame, items: &[(String, &str, bool)]) {
-    let h = 16.0 * items.len() as f64 + 8.0;
-    let (x, y) = (f.left + f.width - 130.0, f.top + 8.0);
-    let _ = writeln!(
-        s,
-        r##"<g class="legend"><rect x="{}" y="{}" width="122" height="{}" fill="#ffffff" fill-opacity="0.85" stroke="#999999"/>"##,
-        c(x),
-        c(y),
-        c(h)
-    );
-    for (k, (text, col, dashed)) in items.iter().enumerate() {
-        let yy = y + 14.0 + 16.0 * k as f64;
-        let _ = writeln!(
-            s,
-            r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="{col}" stroke-width="2"{}/>"#,
-            c(x + 8.0),
-            c(yy - 4.0),
-            c(x + 30.0),
-            c(yy - 4.0),
-            if *dashed {
-                r#" stroke-dasharray="6 4""#
-            } else {
-                ""
-            }
-        );
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}">{}</text>"#,
-            c(x + 36.0),
-            c(yy),
-            xml_escape(text)
-        );
-    }
-    let _ = writeln!(s, "</g>");
-}
-
-fn series(s: &mut String, class: &str, name: &str, col: &str, dashed: bool, d: &str) {
-    let _ = writeln!(
-        s,
-        r#"<path class="{class}" data-series="{}" d="{d}" fill="none" stroke="{col}" stroke-width="{}"{}/>"#,
-        xml_escape(name),
-        if dashed { "1.5" } else { "1.8" },
-        if dashed {
-            r#" stroke-dasharray="6 4""#
-        } else {
-            ""
-        }
-    );
 }
 
 fn agents(result: &SimResult) -> usize {
@@ -347,41 +131,46 @@ pub fn trajectories(result: &SimResult, title: &str) -> String {
         .iter()
         .flat_map(|r| r.p.iter().map(|p| p.y).chain([r.steering_point.y]));
     let (w, h) = (760.0, 640.0);
-    let f = Frame {
-        left: 70.0,
-        top: 40.0,
-        width: w - 100.0,
-        height: h - 100.0,
-        x: range(xs),
-        y: range(ys),
-    }
-    .equal();
+    let f = Frame::fit_equal(
+        [70.0, 40.0, w - 100.0, h - 100.0],
+        padded_range(xs),
+        padded_range(ys),
+    );
     let mut s = String::new();
-    open(&mut s, w, h, &format!("{title}: agent trajectories"));
-    f.axes(&mut s, "x (m)", "y (m)", "plane");
-    let _ = writeln!(s, r#"<g clip-path="url(#plane)">"#);
+    svg_open(&mut s, w, h, &format!("{title}: agent trajectories"));
+    start_panel(&mut s, &f, "plane");
     for i in 0..n {
-        let d = f.path(idx.iter().map(|&k| (recs[k].p[i].x, recs[k].p[i].y)));
-        series(
+        let pts: Vec<_> = idx
+            .iter()
+            .map(|&k| (recs[k].p[i].x, recs[k].p[i].y))
+            .collect();
+        line_series(
             &mut s,
             "agent",
             &format!("agent {}", i + 1),
             color(i),
             false,
-            &d,
+            &f.path(&pts),
         );
     }
-    let d = f.path(
-        idx.iter()
-            .map(|&k| (recs[k].steering_point.x, recs[k].steering_point.y)),
+    let pts: Vec<_> = idx
+        .iter()
+        .map(|&k| (recs[k].steering_point.x, recs[k].steering_point.y))
+        .collect();
+    line_series(
+        &mut s,
+        "steering",
+        "steering point",
+        "#000000",
+        true,
+        &f.path(&pts),
     );
-    series(&mut s, "steering", "steering point", "#000000", true, &d);
     if let (Some(first), Some(last)) = (recs.first(), recs.last()) {
         for i in 0..n {
             let (x0, y0) = (f.px(first.p[i].x), f.py(first.p[i].y));
             let (x1, y1) = (f.px(last.p[i].x), f.py(last.p[i].y));
             if x0.is_finite() && y0.is_finite() {
-                let _ = writeln!(
+                wl!(
                     s,
                     r##"<circle class="start" cx="{}" cy="{}" r="5" fill="#ffffff" stroke="{}" stroke-width="2"/>"##,
                     c(x0),
@@ -390,7 +179,7 @@ pub fn trajectories(result: &SimResult, title: &str) -> String {
                 );
             }
             if x1.is_finite() && y1.is_finite() {
-                let _ = writeln!(
+                wl!(
                     s,
                     r#"<rect class="end" x="{}" y="{}" width="9" height="9" fill="{}"/>"#,
                     c(x1 - 4.5),
@@ -402,7 +191,7 @@ pub fn trajectories(result: &SimResult, title: &str) -> String {
         for (r, class) in [(first, "start"), (last, "end")] {
             let (x, y) = (f.px(r.steering_point.x), f.py(r.steering_point.y));
             if x.is_finite() && y.is_finite() {
-                let _ = writeln!(
+                wl!(
                     s,
                     r##"<circle class="steering-{class}" cx="{}" cy="{}" r="3.5" fill="#000000"/>"##,
                     c(x),
@@ -411,19 +200,20 @@ pub fn trajectories(result: &SimResult, title: &str) -> String {
             }
         }
     }
-    let _ = writeln!(s, "</g>");
-    let mut items: Vec<(String, &str, bool)> = (0..n)
-        .map(|i| (format!("agent {}", i + 1), color(i), false))
+    finish_panel(&mut s, &f, "x (m)", "y (m)");
+    let mut items: Vec<LegendItem> = (0..n)
+        .map(|i| item(format!("agent {}", i + 1), color(i), false))
         .collect();
-    items.push(("steering point".into(), "#000000", true));
-    legend(&mut s, &f, &items);
-    let _ = writeln!(
-        s,
-        r##"<text x="{}" y="{}" font-size="11" fill="#555555">circle: start, square: end</text>"##,
-        c(f.left),
-        c(h - 12.0)
+    items.push(item("steering point".into(), "#000000", true));
+    legend_box(&mut s, &f, &items);
+    formation_plot::text(
+        &mut s,
+        f.left,
+        h - 12.0,
+        r##"font-size="11" fill="#555555""##,
+        "circle: start, square: end",
     );
-    let _ = writeln!(s, "</svg>");
+    svg_close(&mut s);
     s
 }
 
@@ -432,7 +222,7 @@ pub fn formation_errors(result: &SimResult, title: &str) -> String {
     let idx = sample_indices(result.records.len());
     let recs = &result.records;
     let (w, h) = (800.0, 480.0);
-    let t = range(recs.iter().map(|r| r.t));
+    let t = padded_range(recs.iter().map(|r| r.t));
     let ymax = recs
         .iter()
         .flat_map(|r| r.formation_errors.iter().map(|e| e.norm()))
@@ -443,34 +233,39 @@ pub fn formation_errors(result: &SimResult, title: &str) -> String {
         top: 40.0,
         width: w - 110.0,
         height: h - 100.0,
-        x: (
-            t.0.max(0.0).min(t.1),
-            recs.last().map_or(1.0, |r| r.t.max(1e-9)),
-        ),
-        y: (0.0, if ymax > 0.0 { 1.05 * ymax } else { 1.0 }),
+        x0: t.0.max(0.0).min(t.1),
+        x1: recs.last().map_or(1.0, |r| r.t.max(1e-9)),
+        y0: 0.0,
+        y1: if ymax > 0.0 {
+            (1.0 + PADDING) * ymax
+        } else {
+            1.0
+        },
     };
     let mut s = String::new();
-    open(&mut s, w, h, &format!("{title}: formation errors"));
-    f.axes(&mut s, "t (s)", "|e_ij| (m)", "errors");
-    let _ = writeln!(s, r#"<g clip-path="url(#errors)">"#);
+    svg_open(&mut s, w, h, &format!("{title}: formation errors"));
+    start_panel(&mut s, &f, "errors");
     let mut items = Vec::new();
     for (e, &(i, j)) in result.edges.iter().enumerate() {
         let name = format!("|e_{}{}|", i + 1, j + 1);
-        let d = f.path(idx.iter().map(|&k| {
-            (
-                recs[k].t,
-                recs[k]
-                    .formation_errors
-                    .get(e)
-                    .map_or(f64::NAN, |v| v.norm()),
-            )
-        }));
-        series(&mut s, "edge", &name, color(e), false, &d);
-        items.push((name, color(e), false));
+        let pts: Vec<_> = idx
+            .iter()
+            .map(|&k| {
+                (
+                    recs[k].t,
+                    recs[k]
+                        .formation_errors
+                        .get(e)
+                        .map_or(f64::NAN, |v| v.norm()),
+                )
+            })
+            .collect();
+        line_series(&mut s, "edge", &name, color(e), false, &f.path(&pts));
+        items.push(item(name, color(e), false));
     }
-    let _ = writeln!(s, "</g>");
-    legend(&mut s, &f, &items);
-    let _ = writeln!(s, "</svg>");
+    finish_panel(&mut s, &f, "t (s)", "|e_ij| (m)");
+    legend_box(&mut s, &f, &items);
+    svg_close(&mut s);
     s
 }
 
@@ -485,53 +280,58 @@ pub fn positions(result: &SimResult, title: &str) -> String {
     let t1 = recs.last().map_or(1.0, |r| r.t.max(1e-9));
     let t0 = recs.first().map_or(0.0, |r| r.t.min(t1));
     let mut s = String::new();
-    open(&mut s, w, h, &format!("{title}: positions"));
+    svg_open(&mut s, w, h, &format!("{title}: positions"));
     for a in 0..dof {
         let axis = ["x", "y", "z"][a];
+        let (y0, y1) = padded_range(
+            recs.iter()
+                .flat_map(|r| r.p.iter().map(|p| p[a]).chain([r.steering_point[a]])),
+        );
         let f = Frame {
             left: 80.0,
             top: 40.0 + ph * a as f64,
             width: w - 110.0,
             height: ph - 60.0,
-            x: (t0, t1),
-            y: range(
-                recs.iter()
-                    .flat_map(|r| r.p.iter().map(|p| p[a]).chain([r.steering_point[a]])),
-            ),
+            x0: t0,
+            x1: t1,
+            y0,
+            y1,
         };
         let clip = format!("pos{axis}");
-        f.axes(&mut s, "t (s)", &format!("p_{axis} (m)"), &clip);
-        let _ = writeln!(s, r#"<g clip-path="url(#{clip})">"#);
+        start_panel(&mut s, &f, &clip);
         for i in 0..n {
-            let d = f.path(idx.iter().map(|&k| (recs[k].t, recs[k].p[i][a])));
-            series(
+            let pts: Vec<_> = idx.iter().map(|&k| (recs[k].t, recs[k].p[i][a])).collect();
+            line_series(
                 &mut s,
                 "agent",
                 &format!("agent {} {axis}", i + 1),
                 color(i),
                 false,
-                &d,
+                &f.path(&pts),
             );
         }
-        let d = f.path(idx.iter().map(|&k| (recs[k].t, recs[k].steering_point[a])));
-        series(
+        let pts: Vec<_> = idx
+            .iter()
+            .map(|&k| (recs[k].t, recs[k].steering_point[a]))
+            .collect();
+        line_series(
             &mut s,
             "steering",
             &format!("steering point {axis}"),
             "#000000",
             true,
-            &d,
+            &f.path(&pts),
         );
-        let _ = writeln!(s, "</g>");
+        finish_panel(&mut s, &f, "t (s)", &format!("p_{axis} (m)"));
         if a == 0 {
-            let mut items: Vec<(String, &str, bool)> = (0..n)
-                .map(|i| (format!("agent {}", i + 1), color(i), false))
+            let mut items: Vec<LegendItem> = (0..n)
+                .map(|i| item(format!("agent {}", i + 1), color(i), false))
                 .collect();
-            items.push(("steering point".into(), "#000000", true));
-            legend(&mut s, &f, &items);
+            items.push(item("steering point".into(), "#000000", true));
+            legend_box(&mut s, &f, &items);
         }
     }
-    let _ = writeln!(s, "</svg>");
+    svg_close(&mut s);
     s
 }
 
@@ -585,22 +385,9 @@ mod tests {
         svg.matches(needle).count()
     }
 
-    /// Every opened element is closed (a small well-formedness check).
+    /// Well-formed XML (formation_plot's checker).
     fn balanced(svg: &str) {
-        let mut stack: Vec<&str> = Vec::new();
-        let mut rest = svg;
-        while let Some(i) = rest.find('<') {
-            let tail = &rest[i + 1..];
-            let end = tail.find('>').expect("unterminated tag");
-            let tag = &tail[..end];
-            if let Some(name) = tag.strip_prefix('/') {
-                assert_eq!(stack.pop(), Some(name.trim()), "mismatched </{name}>");
-            } else if !tag.ends_with('/') {
-                stack.push(tag.split_whitespace().next().unwrap());
-            }
-            rest = &tail[end + 1..];
-        }
-        assert!(stack.is_empty(), "unclosed {stack:?}");
+        formation_plot::well_formed(svg).unwrap();
     }
 
     #[test]
