@@ -306,6 +306,15 @@ pub(super) fn render_markdown(
     );
     wl!(s);
 
+    // the set of plants (graphs x actuator lags) and the commands
+    let spec = formation.synthesis.as_ref();
+    s.push_str(&crate::robust::markdown_section(
+        out.set.as_ref(),
+        spec.and_then(|sp| sp.max_feedthrough),
+        crate::lmi::feedthrough_norm(&out.controller.h),
+        &out.peak_commands,
+    ));
+
     // poles
     wl!(s, "## Final formation poles (Im ≥ 0)");
     wl!(s);
