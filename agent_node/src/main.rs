@@ -193,8 +193,11 @@ async fn run() -> Result<()> {
         exit_at_step: None,
     };
     let mut machines = Vec::new();
+    // a continuous controller discretized at the sample time, a discrete one run as is (and
+    // refused, naming both periods and the files, when designed for another period)
+    let law = gains.discrete_at(&formation)?;
     for &i in &numbers {
-        let agent = Agent::from_formation(&formation, i - 1, &gains.controller, dt)?;
+        let agent = Agent::from_formation_discrete(&formation, i - 1, &law)?;
         let mut r = rules.clone();
         r.exit_at_step = exit_at.and_then(|(a, k)| (a == i).then_some(k));
         machines.push(AgentMachine::new(agent, i, clock, r));

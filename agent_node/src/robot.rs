@@ -108,8 +108,11 @@ pub async fn run(setup: Setup) -> Result<()> {
     let dt = formation.sample_time;
     let use_sim_time = resolved.use_sim_time();
     let mut machines = Vec::new();
+    // a continuous controller discretized at the sample time, a discrete one run as is (and
+    // refused, naming both periods and the files, when designed for another period)
+    let law = gains.discrete_at(&formation)?;
     for &i in &numbers {
-        let agent = Agent::from_formation(&formation, i - 1, &gains.controller, dt)?;
+        let agent = Agent::from_formation_discrete(&formation, i - 1, &law)?;
         machines.push(RobotAgentMachine::new(agent, i, rules.clone())?);
     }
     let inputs: BTreeSet<usize> = machines.iter().flat_map(|m| m.inputs()).collect();

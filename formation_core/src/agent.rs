@@ -75,6 +75,23 @@ impl Agent {
         controller: &Controller,
         dt: f64,
     ) -> Result<Self> {
+        check_controller_dof(controller, dof, "controller")?;
+        let dc = controller.discretize(dt)?;
+        Agent::new_discrete(index, dof, shape, neighbours, &dc)
+    }
+
+    /// As [`Agent::new`] with the controller already discrete (a `controller_discrete:` design,
+    /// or a continuous one discretized by the caller), run as is at its period `controller.dt`.
+    /// A SISO controller on a formation with `dof > 1` is used on every axis
+    /// ([`DiscreteController::per_axis`]); [`Agent::new`] discretizes the SISO controller and then
+    /// expands it the same way, so both give bit-identical agents.
+    pub fn new_discrete(
+        index: usize,
+        dof: usize,
+        shape: Vector3<f64>,
+        neighbours: Vec<Neighbour>,
+        controller: &DiscreteController,
+    ) -> Result<Self> {
         let what = format!("agent {}", index + 1);
         if !(1..=3).contains(&dof) {
             return Err(CoreError::dimension(
@@ -124,14 +141,18 @@ impl Agent {
                 ));
             }
         }
-        let per_axis = check_controller_dof(controller, dof, "controller")?;
-        let c = if per_axis && dof > 1 {
-            controller.per_axis(dof)
-        } else {
-            controller.clone()
+        let dc = match controller.dof() {
+            n if n == dof => controller.clone(),
+            1 => controller.per_axis(dof),
+            n => {
+                return Err(CoreError::config(
+                    "controller",
+                    "controller.H",
+                    format!("controller has n = {n} axes but the formation has dof = {dof}; use a SISO (1x1 H) per-axis controller or an n = {dof} one"),
+                ))
+            }
         };
-        let dc = c.discretize(dt)?;
-        let q = c.order();
+        let q = dc.order();
         Ok(Agent {
             index,
             dof,
@@ -149,6 +170,17 @@ impl Agent {
         index: usize,
         controller: &Controller,
         dt: f64,
+    ) -> Result<Self> {
+        check_controller_dof(controller, formation.dof, "controller")?;
+        Agent::from_formation_discrete(formation, index, &controller.discretize(dt)?)
+    }
+
+    /// As [`Agent::from_formation`] with a discrete controller run at its own period (see
+    /// [`crate::lti::ControlLaw::at_sample_time`] for the check against the formation's period).
+    pub fn from_formation_discrete(
+        formation: &Formation,
+        index: usize,
+        controller: &DiscreteController,
     ) -> Result<Self> {
         let n = formation.agents();
         if index >= n {
@@ -168,13 +200,12 @@ impl Agent {
                 shape: formation.shape[j],
             })
             .collect();
-        Agent::new(
+        Agent::new_discrete(
             index,
             formation.dof,
             formation.shape[index],
             neighbours,
             controller,
-            dt,
         )
     }
 

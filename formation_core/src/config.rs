@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{CoreError, Result};
 use crate::graph::SensingGraph;
 use crate::linalg::{self, C64};
-use crate::lti::{self, Controller};
+use crate::lti::{self, ControlLaw, Controller, DiscreteController};
 use crate::poles::Region;
 
 // ---------------------------------------------------------------- raw (serde) types
@@ -142,8 +142,15 @@ pub struct RawSynthesis {
     /// Margin of the strict LMIs (`<= -margin I`), relative to the scaled LMI.
     #[serde(default = "default_margin")]
     pub lmi_margin: f64,
+    /// `continuous` (default: (F, G, K, H), certified for the continuous loop) or `discrete`
+    /// ((Phi, Gamma, K, H) at the design period, certified for the sampled loop that runs).
+    #[serde(default = "continuous")]
+    pub domain: String,
 }
 
+fn continuous() -> String {
+    "continuous".into()
+}
 fn yes() -> bool {
     true
 }
@@ -318,11 +325,51 @@ pub struct RawSteering {
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RawGains {
-    /// The controller.
-    pub controller: RawStateSpace,
+    /// The continuous controller (exactly one of `controller`, `controller_discrete`).
+    #[serde(default)]
+    pub controller: Option<RawStateSpace>,
+    /// The discrete controller (exactly one of `controller`, `controller_discrete`).
+    #[serde(default)]
+    pub controller_discrete: Option<RawDiscreteStateSpace>,
     /// Metadata written by synth_tool.
     #[serde(default)]
     pub design: Option<GainsMeta>,
+}
+
+/// Raw discrete controller `xi+ = Phi xi + Gamma eta`, `u = K xi + H eta` at period `dt`,
+/// matrices as lists of rows.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+pub struct RawDiscreteStateSpace {
+    /// Design period, s (must equal the formation's `sample_time` where it runs).
+    pub dt: f64,
+    /// Phi (q x q)
+    pub Phi: Vec<Vec<f64>>,
+    /// Gamma (q x n)
+    pub Gamma: Vec<Vec<f64>>,
+    /// K (n x q)
+    pub K: Vec<Vec<f64>>,
+    /// H (n x n)
+    pub H: Vec<Vec<f64>>,
+}
+
+/// Raw z-plane region of a discrete design: the discs `D(0, radius)` and `D(c, rho)` at period
+/// `dt` (s).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawZRegion {
+    /// Period, s.
+    pub dt: f64,
+    /// Radius of `D(0, radius)` (exp(sigma dt) for a decay sigma).
+    pub radius: f64,
+    /// Centre of the second disc (real, in (0, 1)).
+    pub c: f64,
+    /// Radius of the second disc (`c - rho > 0`).
+    pub rho: f64,
+    /// An optional third disc `[c3, rho3]` (same conditions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub third: Option<[f64; 2]>,
 }
 
 /// Metadata of a gains file (all optional).
@@ -341,6 +388,10 @@ pub struct GainsMeta {
     /// Certified region.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub region: Option<RawRegion>,
+    /// Certified z-plane region of a discrete design (`controller_discrete:`): every sampled
+    /// formation pole lies in `D(0, radius) ∩ D(c, rho)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_region: Option<RawZRegion>,
     /// Damping floor certified (for disc families).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub certified_damping: Option<f64>,
@@ -382,6 +433,16 @@ pub enum Formulation {
     Full,
     /// One LMI set per distinct nonzero Laplacian eigenvalue.
     Modal,
+}
+
+/// Time domain of the synthesis (`synthesis.domain`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Domain {
+    /// Design (F, G, K, H); the agents discretize it at their sample time.
+    #[default]
+    Continuous,
+    /// Design (Phi, Gamma, K, H) for the sampled loop at one period (`synth --discrete`).
+    Discrete,
 }
 
 /// Which bound the shaping loop tightens.
@@ -450,6 +511,8 @@ pub struct SynthesisSpec {
     pub check_dt: f64,
     /// LMI margin.
     pub lmi_margin: f64,
+    /// Continuous or discrete design.
+    pub domain: Domain,
 }
 
 /// Validated pilot.
@@ -534,8 +597,9 @@ pub struct Formation {
 /// A validated gains file.
 #[derive(Debug, Clone)]
 pub struct Gains {
-    /// Controller as written (SISO for per-axis gains).
-    pub controller: Controller,
+    /// Controller as written (SISO for per-axis gains): continuous (`controller:`) or discrete
+    /// (`controller_discrete:`).
+    pub law: ControlLaw,
     /// Metadata.
     pub meta: GainsMeta,
     /// File it came from.
@@ -694,6 +758,20 @@ fn rows3(
     Ok((0..n_agents)
         .map(|i| vec3(&m.row(i).iter().copied().collect::<Vec<_>>()))
         .collect())
+}
+
+/// Converts a raw discrete state-space into a discrete controller (errors name
+/// `controller_discrete.*`).
+pub fn discrete_state_space(
+    raw: &RawDiscreteStateSpace,
+    source: &str,
+) -> Result<DiscreteController> {
+    let f = "controller_discrete";
+    let phi = matrix(&raw.Phi, source, &format!("{f}.Phi"), None, None)?;
+    let h = matrix(&raw.H, source, &format!("{f}.H"), None, None)?;
+    let g = matrix(&raw.Gamma, source, &format!("{f}.Gamma"), None, None)?;
+    let k = matrix(&raw.K, source, &format!("{f}.K"), None, None)?;
+    DiscreteController::new(phi, g, k, h, raw.dt, source)
 }
 
 /// Converts a raw state-space into a controller, naming `field` in errors.
@@ -949,6 +1027,17 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
             ))
         }
     };
+    let domain = match s.domain.as_str() {
+        "continuous" => Domain::Continuous,
+        "discrete" => Domain::Discrete,
+        other => {
+            return Err(CoreError::config(
+                source,
+                f("domain"),
+                format!("must be `continuous` or `discrete`, got `{other}`"),
+            ))
+        }
+    };
     let formulation = match s.formulation.as_str() {
         "modal" => Formulation::Modal,
         "full" => Formulation::Full,
@@ -1067,6 +1156,7 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
         refine,
         check_dt,
         lmi_margin: s.lmi_margin,
+        domain,
     })
 }
 
@@ -1232,25 +1322,86 @@ impl Gains {
     /// Parses and validates a gains file's text.
     pub fn from_yaml_str(text: &str, source: &str) -> Result<Self> {
         let raw: RawGains = parse_yaml(text, source)?;
-        let controller = state_space(&raw.controller, source, "controller")?;
+        let law = match (&raw.controller, &raw.controller_discrete) {
+            (Some(c), None) => ControlLaw::Continuous(state_space(c, source, "controller")?),
+            (None, Some(d)) => ControlLaw::Discrete(discrete_state_space(d, source)?),
+            (Some(_), Some(_)) => {
+                return Err(CoreError::config(
+                    source,
+                    "controller",
+                    "give exactly one of `controller` (continuous) and `controller_discrete`, not both",
+                ))
+            }
+            (None, None) => {
+                return Err(CoreError::config(
+                    source,
+                    "controller",
+                    "missing: give `controller: {F, G, K, H}` (continuous) or `controller_discrete: {dt, Phi, Gamma, K, H}`",
+                ))
+            }
+        };
         Ok(Gains {
-            controller,
+            law,
             meta: raw.design.unwrap_or_default(),
             source: source.to_string(),
         })
     }
 
+    /// The continuous controller, or an error naming the file when the gains are discrete
+    /// (for the continuous-time analyses: poles, regions, the comparison).
+    pub fn continuous(&self) -> Result<&Controller> {
+        match &self.law {
+            ControlLaw::Continuous(c) => Ok(c),
+            ControlLaw::Discrete(d) => Err(CoreError::config(
+                &self.source,
+                "controller_discrete",
+                format!(
+                    "these gains are a discrete controller (dt = {} s); this needs a continuous `controller:`",
+                    d.dt
+                ),
+            )),
+        }
+    }
+
+    /// The discrete controller that runs `formation` at its `sample_time`: a continuous
+    /// controller discretized exactly (ZOH), a discrete one as is, refused (naming both
+    /// periods, this file and the formation file) when its `dt` is not the sample time.
+    pub fn discrete_at(&self, formation: &Formation) -> Result<DiscreteController> {
+        self.law
+            .at_sample_time(formation.sample_time, &self.source)
+            .map_err(|e| match e {
+                CoreError::Config { file, field, msg } => CoreError::Config {
+                    file,
+                    field,
+                    msg: format!("{msg} (formation file {})", formation.source),
+                },
+                other => other,
+            })
+    }
+
     /// Checks that the gains fit a formation (dimensions). Returns whether they are per-axis.
     pub fn check_dimensions(&self, formation: &Formation) -> Result<bool> {
-        crate::closed_loop::check_controller_dof(&self.controller, formation.dof, &self.source)
-            .map_err(|e| match e {
+        let n = self.law.dof();
+        let c = Controller {
+            f: DMatrix::zeros(1, 1),
+            g: DMatrix::zeros(1, n),
+            k: DMatrix::zeros(n, 1),
+            h: DMatrix::zeros(n, n),
+        };
+        let field = match self.law {
+            ControlLaw::Continuous(_) => "controller.H",
+            ControlLaw::Discrete(_) => "controller_discrete.H",
+        };
+        crate::closed_loop::check_controller_dof(&c, formation.dof, &self.source).map_err(|e| {
+            match e {
                 CoreError::Config { msg, .. } => CoreError::config(
                     &self.source,
-                    "controller.H",
+                    field,
                     format!("{msg} (formation file {})", formation.source),
                 ),
                 other => other,
-            })
+            }
+        })
     }
 
     /// Checks the graph fingerprint (if the gains carry one) against the formation's graph.
@@ -1272,14 +1423,38 @@ impl Gains {
     /// Serialises gains (with metadata) as YAML: the controller's matrices one row per line in
     /// flow style (shortest round-trip decimal of each f64), then the `design:` metadata.
     pub fn to_yaml(controller: &Controller, meta: &GainsMeta) -> Result<String> {
+        Self::yaml_with(
+            "controller:\n",
+            &[
+                ("F", &controller.f),
+                ("G", &controller.g),
+                ("K", &controller.k),
+                ("H", &controller.h),
+            ],
+            meta,
+        )
+    }
+
+    /// As [`Gains::to_yaml`] for a discrete controller: `controller_discrete: {dt, Phi, Gamma,
+    /// K, H}` (shortest round-trip decimals, so it parses back bit for bit).
+    pub fn to_yaml_discrete(controller: &DiscreteController, meta: &GainsMeta) -> Result<String> {
+        let head = format!("controller_discrete:\n  dt: {:?}\n", controller.dt);
+        Self::yaml_with(
+            &head,
+            &[
+                ("Phi", &controller.phi),
+                ("Gamma", &controller.gamma),
+                ("K", &controller.k),
+                ("H", &controller.h),
+            ],
+            meta,
+        )
+    }
+
+    fn yaml_with(head: &str, mats: &[(&str, &DMatrix<f64>)], meta: &GainsMeta) -> Result<String> {
         use std::fmt::Write;
-        let mut out = String::from("controller:\n");
-        for (name, m) in [
-            ("F", &controller.f),
-            ("G", &controller.g),
-            ("K", &controller.k),
-            ("H", &controller.h),
-        ] {
+        let mut out = String::from(head);
+        for &(name, m) in mats {
             let _ = writeln!(out, "  {name}:");
             for i in 0..m.nrows() {
                 let row: Vec<String> = (0..m.ncols())

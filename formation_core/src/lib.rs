@@ -51,5 +51,5 @@ pub use config::{Formation, Gains};
 pub use error::{CoreError, Result};
 pub use graph::SensingGraph;
 pub use linalg::C64;
-pub use lti::Controller;
+pub use lti::{ControlLaw, Controller, DiscreteController};
 pub use poles::{PoleAnalysis, Region};

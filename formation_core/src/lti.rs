@@ -215,6 +215,91 @@ pub struct DiscreteController {
 }
 
 impl DiscreteController {
+    /// Checks shapes, finiteness and `dt > 0` of a controller given directly in discrete time
+    /// (a `controller_discrete:` gains file). `source` and the field names go into errors.
+    pub fn new(
+        phi: DMatrix<f64>,
+        gamma: DMatrix<f64>,
+        k: DMatrix<f64>,
+        h: DMatrix<f64>,
+        dt: f64,
+        source: &str,
+    ) -> Result<Self> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(CoreError::config(
+                source,
+                "controller_discrete.dt",
+                format!("must be finite and > 0, got {dt}"),
+            ));
+        }
+        // the shapes and values are those of a continuous controller's (F, G, K, H)
+        let c = Controller::new(phi, gamma, k, h, source).map_err(|e| match e {
+            CoreError::Config { file, field, msg } => CoreError::Config {
+                file,
+                field: field
+                    .replacen("controller.F", "controller_discrete.Phi", 1)
+                    .replacen("controller.G", "controller_discrete.Gamma", 1)
+                    .replacen("controller.", "controller_discrete.", 1),
+                msg,
+            },
+            other => other,
+        })?;
+        Ok(DiscreteController {
+            phi: c.f,
+            gamma: c.g,
+            k: c.k,
+            h: c.h,
+            dt,
+        })
+    }
+
+    /// Controller order q.
+    pub fn order(&self) -> usize {
+        self.phi.nrows()
+    }
+
+    /// Number of measured axes n.
+    pub fn dof(&self) -> usize {
+        self.h.nrows()
+    }
+
+    /// The same controller on each of `axes` axes (`I (x) Phi`, ...), as
+    /// [`Controller::per_axis`]; `per_axis` of `c.discretize(dt)` equals
+    /// `c.per_axis(axes).discretize(dt)` up to the rounding of the matrix exponential.
+    pub fn per_axis(&self, axes: usize) -> DiscreteController {
+        let i = DMatrix::identity(axes, axes);
+        DiscreteController {
+            phi: i.kronecker(&self.phi),
+            gamma: i.kronecker(&self.gamma),
+            k: i.kronecker(&self.k),
+            h: i.kronecker(&self.h),
+            dt: self.dt,
+        }
+    }
+
+    /// Eigenvalues of Phi (the controller's own poles, z-plane).
+    pub fn poles(&self) -> Result<Vec<C64>> {
+        linalg::eigenvalues(&self.phi)
+    }
+
+    /// Whether the discrete integral structure holds: the first n rows of Phi are `[I 0]` and
+    /// the first n rows of Gamma are `dt I` (`xi_1+ = xi_1 + dt eta`, the discrete form of (38),
+    /// which is also the exact ZOH of (38)).
+    pub fn has_integral_structure(&self) -> bool {
+        let (n, q) = (self.dof(), self.order());
+        if q < n {
+            return false;
+        }
+        let tol = 1e-12;
+        (0..n).all(|i| {
+            (0..q).all(|j| (self.phi[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs() <= tol)
+                && (0..n).all(|j| {
+                    (self.gamma[(i, j)] - if i == j { self.dt } else { 0.0 }).abs()
+                        <= tol * self.dt.max(1.0)
+                })
+        })
+    }
+
     /// Output (21) for the current state and input.
     pub fn output(&self, xi: &DVector<f64>, eta: &DVector<f64>) -> DVector<f64> {
         &self.k * xi + &self.h * eta
@@ -222,6 +307,59 @@ impl DiscreteController {
     /// State update over one period.
     pub fn update(&self, xi: &DVector<f64>, eta: &DVector<f64>) -> DVector<f64> {
         &self.phi * xi + &self.gamma * eta
+    }
+}
+
+/// The controller as a gains file gives it: continuous (`controller:`, discretized at the
+/// formation's sample time by whoever runs it) or already discrete (`controller_discrete:`,
+/// run as is at its own `dt`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControlLaw {
+    /// (F, G, K, H), continuous time.
+    Continuous(Controller),
+    /// (Phi, Gamma, K, H) at its design period.
+    Discrete(DiscreteController),
+}
+
+impl ControlLaw {
+    /// Number of measured axes n.
+    pub fn dof(&self) -> usize {
+        match self {
+            ControlLaw::Continuous(c) => c.dof(),
+            ControlLaw::Discrete(d) => d.dof(),
+        }
+    }
+
+    /// Controller order q.
+    pub fn order(&self) -> usize {
+        match self {
+            ControlLaw::Continuous(c) => c.order(),
+            ControlLaw::Discrete(d) => d.order(),
+        }
+    }
+
+    /// The discrete controller run at sample time `dt`: a continuous law discretized exactly
+    /// (ZOH), a discrete law as is when its period is `dt` (relative difference at most 1e-9),
+    /// and otherwise an error naming both periods and `source` (the gains file): a discrete
+    /// design is only valid at the period it was designed for.
+    pub fn at_sample_time(&self, dt: f64, source: &str) -> Result<DiscreteController> {
+        match self {
+            ControlLaw::Continuous(c) => c.discretize(dt),
+            ControlLaw::Discrete(d) => {
+                if (d.dt - dt).abs() <= 1e-9 * dt.abs().max(d.dt.abs()) {
+                    Ok(d.clone())
+                } else {
+                    Err(CoreError::config(
+                        source,
+                        "controller_discrete.dt",
+                        format!(
+                            "the discrete controller was designed for dt = {} s but the formation's sample_time is {dt} s: redesign it (synth_tool synth --discrete --dt {dt}) or run the formation at {} s",
+                            d.dt, d.dt
+                        ),
+                    ))
+                }
+            }
+        }
     }
 }
 

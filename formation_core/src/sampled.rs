@@ -20,12 +20,19 @@ use nalgebra::DMatrix;
 use crate::closed_loop::FormationModel;
 use crate::error::Result;
 use crate::linalg::{self, C64};
-use crate::lti::Controller;
+use crate::lti::{Controller, DiscreteController};
 
 /// The sampled block of mode `lambda` with a command delay of `d` periods (real, realified
 /// when lambda is complex).
 pub fn delayed_block(lambda: C64, c: &Controller, dt: f64, d: usize) -> Result<DMatrix<f64>> {
-    let disc = c.discretize(dt)?;
+    Ok(delayed_block_discrete(lambda, &c.discretize(dt)?, d))
+}
+
+/// [`delayed_block`] of a discrete controller (Phi, Gamma, K, H) run at its period `disc.dt`
+/// (a `controller_discrete:` design).
+pub fn delayed_block_discrete(lambda: C64, disc: &DiscreteController, d: usize) -> DMatrix<f64> {
+    let dt = disc.dt;
+    let c = disc;
     let (n, q) = (c.dof(), c.order());
     let s = 2 * n + q;
     let size = s + d * n;
@@ -82,11 +89,28 @@ pub fn delayed_block(lambda: C64, c: &Controller, dt: f64, d: usize) -> Result<D
         }
         a
     };
-    Ok(if lambda.im == 0.0 {
+    if lambda.im == 0.0 {
         block(lambda.re, true)
     } else {
         linalg::realify_parts(&block(lambda.re, true), &block(lambda.im, false))
-    })
+    }
+}
+
+/// The sampled formation poles z of a discrete controller with a delay of d periods.
+pub fn sampled_poles_z_discrete(
+    model: &FormationModel,
+    c: &DiscreteController,
+    d: usize,
+) -> Result<Vec<C64>> {
+    let mut out = Vec::new();
+    for mode in &model.modes {
+        let ev = linalg::eigenvalues(&delayed_block_discrete(mode.lambda, c, d))?;
+        for _ in 0..mode.multiplicity {
+            out.extend_from_slice(&ev);
+        }
+    }
+    linalg::sort_complex(&mut out);
+    Ok(out)
 }
 
 /// The sampled formation poles z (every mode, with multiplicity) with a delay of d periods.
@@ -156,7 +180,7 @@ mod tests {
     fn no_delay_gives_the_sampled_check() {
         let (f, g) = load();
         let model = FormationModel::new(&f.graph).unwrap();
-        let z = sampled_poles_z(&model, &g.controller, 0.01, 0).unwrap();
+        let z = sampled_poles_z(&model, g.continuous().unwrap(), 0.01, 0).unwrap();
         assert_eq!(z.len(), 15);
         let dominant = z
             .iter()
@@ -172,7 +196,7 @@ mod tests {
         let (f, g) = load();
         let model = FormationModel::new(&f.graph).unwrap();
         let dt = f.sample_time;
-        let d = delay_margin(&model, &g.controller, dt, 50)
+        let d = delay_margin(&model, g.continuous().unwrap(), dt, 50)
             .unwrap()
             .expect("stable without delay");
         assert!(d < 50, "a finite margin");
@@ -182,7 +206,7 @@ mod tests {
             sc.duration = 40.0;
             let r = simulate_with(
                 &f,
-                &g.controller,
+                g.continuous().unwrap(),
                 &sc,
                 dt,
                 &SimOptions {
@@ -197,8 +221,8 @@ mod tests {
         println!(
             "delay margin {d} periods ({} s): radius {:.5} at d, {:.5} at d + 1; sim1 40 s final formation error {stable:.3e} m at d, {unstable:.3e} m at d + 1",
             d as f64 * dt,
-            spectral_radius(&model, &g.controller, dt, d).unwrap(),
-            spectral_radius(&model, &g.controller, dt, d + 1).unwrap()
+            spectral_radius(&model, g.continuous().unwrap(), dt, d).unwrap(),
+            spectral_radius(&model, g.continuous().unwrap(), dt, d + 1).unwrap()
         );
         assert!(stable < 0.1, "{stable}");
         assert!(unstable > 1.0, "{unstable}");

@@ -21,7 +21,7 @@ use nalgebra::Vector3;
 use crate::agent::{reference_offset, Agent};
 use crate::config::{Formation, Scenario};
 use crate::error::{CoreError, Result};
-use crate::lti::Controller;
+use crate::lti::{Controller, DiscreteController};
 use crate::pilot::{Pilot, SteeringCommand};
 use crate::plant::Plant;
 
@@ -117,12 +117,34 @@ pub fn simulate_with(
             format!("sample time must be finite and > 0, got {dt}"),
         ));
     }
+    crate::closed_loop::check_controller_dof(controller, formation.dof, "controller")?;
+    simulate_discrete(formation, &controller.discretize(dt)?, scenario, options)
+}
+
+/// [`simulate_with`] with a discrete controller (`controller_discrete:` gains), run as is at its
+/// own period `controller.dt`, which is the simulation's sample time. [`simulate_with`]
+/// discretizes a continuous controller and calls this, so a discrete controller equal to
+/// `c.discretize(dt)` gives bit-identical records to `c` at `dt`. (Checking `controller.dt`
+/// against the formation's `sample_time` is the caller's: [`crate::Gains::discrete_at`].)
+pub fn simulate_discrete(
+    formation: &Formation,
+    controller: &DiscreteController,
+    scenario: &Scenario,
+    options: &SimOptions,
+) -> Result<SimResult> {
+    let dt = controller.dt;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(CoreError::numerical(
+            "simulation",
+            format!("sample time must be finite and > 0, got {dt}"),
+        ));
+    }
     let n = formation.agents();
     let dof = formation.dof;
     let mut plant = Plant::new(formation, scenario, dt)?;
     let mut pilot = Pilot::new(&scenario.pilot, dof, dt)?;
     let mut agents = (0..n)
-        .map(|i| Agent::from_formation(formation, i, controller, dt))
+        .map(|i| Agent::from_formation_discrete(formation, i, controller))
         .collect::<Result<Vec<_>>>()?;
     let edges = formation.graph.edges();
     let steps = ((scenario.duration / dt).round() as usize).max(1);

@@ -56,6 +56,7 @@ fn gains_seeds() -> Vec<String> {
             qc: -30.0,
             rho: 29.54,
         }),
+        z_region: None,
         certified_damping: Some(0.38),
         dominant_pole_real: Some(-0.61),
         worst_damping: Some(0.37),
@@ -64,7 +65,10 @@ fn gains_seeds() -> Vec<String> {
         statistics: [("sdps".to_string(), 14.0), ("seconds".to_string(), 1.8)].into(),
         notes: Some("written for the fuzz test".into()),
     };
-    vec![paper, Gains::to_yaml(&g.controller, &meta).unwrap()]
+    vec![
+        paper,
+        Gains::to_yaml(g.continuous().unwrap(), &meta).unwrap(),
+    ]
 }
 
 /// Outcome counters, printed so a run shows how deep the inputs got.

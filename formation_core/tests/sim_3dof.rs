@@ -32,7 +32,7 @@ fn load() -> (Formation, Gains) {
 fn run(f: &Formation, g: &Gains, name: &str) -> SimResult {
     let sc = f.scenario(name).unwrap();
     let t0 = Instant::now();
-    let r = simulate(f, &g.controller, sc, f.sample_time).unwrap();
+    let r = simulate(f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
     println!(
         "3-DOF {name}: {} steps in {:.1} ms; final max formation error {:.3e} m, peak {:.3e} m, \
          steering point {:?} -> {:?}",

@@ -18,8 +18,15 @@ fn load() -> (Formation, Gains) {
 fn no_events_is_simulate() {
     let (f, g) = load();
     let sc = f.scenario("sim1").unwrap();
-    let a = simulate(&f, &g.controller, sc, f.sample_time).unwrap();
-    let b = simulate_with(&f, &g.controller, sc, f.sample_time, &SimOptions::default()).unwrap();
+    let a = simulate(&f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
+    let b = simulate_with(
+        &f,
+        g.continuous().unwrap(),
+        sc,
+        f.sample_time,
+        &SimOptions::default(),
+    )
+    .unwrap();
     assert_eq!(trajectory_csv(&a), trajectory_csv(&b));
 }
 
@@ -30,12 +37,12 @@ fn no_events_is_simulate() {
 fn a_reset_changes_the_run_from_its_step_and_the_formation_recovers() {
     let (f, g) = load();
     let sc = f.scenario("sim1").unwrap();
-    let plain = simulate(&f, &g.controller, sc, f.sample_time).unwrap();
+    let plain = simulate(&f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
     let opts = SimOptions {
         resets: vec![(500, 2)],
         ..SimOptions::default()
     };
-    let reset = simulate_with(&f, &g.controller, sc, f.sample_time, &opts).unwrap();
+    let reset = simulate_with(&f, g.continuous().unwrap(), sc, f.sample_time, &opts).unwrap();
     for k in 0..=500 {
         assert_eq!(plain.records[k].p, reset.records[k].p, "step {k}");
     }
@@ -57,12 +64,12 @@ fn a_reset_changes_the_run_from_its_step_and_the_formation_recovers() {
 fn a_command_delay_applies_old_commands() {
     let (f, g) = load();
     let sc = f.scenario("sim1").unwrap();
-    let plain = simulate(&f, &g.controller, sc, f.sample_time).unwrap();
+    let plain = simulate(&f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
     let opts = SimOptions {
         command_delay_steps: 2,
         ..SimOptions::default()
     };
-    let d = simulate_with(&f, &g.controller, sc, f.sample_time, &opts).unwrap();
+    let d = simulate_with(&f, g.continuous().unwrap(), sc, f.sample_time, &opts).unwrap();
     // first two applied commands are zero, and step 0..1 positions equal (same start)
     assert!(d.records[0]
         .u

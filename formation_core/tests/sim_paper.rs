@@ -27,7 +27,7 @@ fn load() -> (Formation, Gains) {
 
 fn run(f: &Formation, g: &Gains, sc: &Scenario) -> SimResult {
     let t0 = Instant::now();
-    let r = simulate(f, &g.controller, sc, f.sample_time).unwrap();
+    let r = simulate(f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
     println!(
         "{}: {} steps in {:.1} ms; final max formation error {:.3e} m, peak {:.3e} m, \
          steering point {:?} -> {:?}",
@@ -151,7 +151,7 @@ fn rotate_turns_the_shape_by_a_quarter_turn() {
 /// `p+ = p + dt v + dt^2/2 u`, `v+ = v + dt u`, `xi+ = (I (x) Phi) xi + (L (x) Gamma) p~`,
 /// `u = (I (x) K) xi + H L p~`. Returns (A_d, A-bar continuous).
 fn closed_loops(f: &Formation, g: &Gains, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let c = &g.controller;
+    let c = g.continuous().unwrap();
     let (n, q) = (f.agents(), c.order());
     let l = f.graph.laplacian();
     let h = c.h[(0, 0)];
@@ -256,7 +256,7 @@ fn sim1_matches_the_discrete_and_continuous_closed_loop() {
 
     let cont = FormationModel::new(&f.graph)
         .unwrap()
-        .formation_poles(&g.controller)
+        .formation_poles(g.continuous().unwrap())
         .unwrap()
         .into_iter()
         .max_by(|a, b| {
@@ -303,8 +303,8 @@ fn sim1_matches_the_discrete_and_continuous_closed_loop() {
 fn simulation_is_deterministic() {
     let (f, g) = load();
     let sc = f.scenario("sim2").unwrap();
-    let a = simulate(&f, &g.controller, sc, f.sample_time).unwrap();
-    let b = simulate(&f, &g.controller, sc, f.sample_time).unwrap();
+    let a = simulate(&f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
+    let b = simulate(&f, g.continuous().unwrap(), sc, f.sample_time).unwrap();
     assert_eq!(a, b);
     for (x, y) in a.records.iter().zip(&b.records) {
         for (p, q) in x.p.iter().chain(&x.u).zip(y.p.iter().chain(&y.u)) {
@@ -317,11 +317,11 @@ fn simulation_is_deterministic() {
 
     let mut noisy = f.scenario("sim1").unwrap().clone();
     noisy.sensor_noise = Some((0.01, 7));
-    let n1 = simulate(&f, &g.controller, &noisy, f.sample_time).unwrap();
-    let n2 = simulate(&f, &g.controller, &noisy, f.sample_time).unwrap();
+    let n1 = simulate(&f, g.continuous().unwrap(), &noisy, f.sample_time).unwrap();
+    let n2 = simulate(&f, g.continuous().unwrap(), &noisy, f.sample_time).unwrap();
     assert_eq!(trajectory_csv(&n1), trajectory_csv(&n2));
     noisy.sensor_noise = Some((0.01, 8));
-    let n3 = simulate(&f, &g.controller, &noisy, f.sample_time).unwrap();
+    let n3 = simulate(&f, g.continuous().unwrap(), &noisy, f.sample_time).unwrap();
     assert_ne!(trajectory_csv(&n1), trajectory_csv(&n3));
     // the formation still converges, to the noise level
     println!(
@@ -337,7 +337,7 @@ fn csv_has_the_dof_columns_and_one_row_per_agent_and_sample() {
     let (f, g) = load();
     let mut sc = f.scenario("sim1").unwrap().clone();
     sc.duration = 0.05;
-    let r = simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let r = simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
     let csv = trajectory_csv(&r);
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines[0], "t,agent,px,py,vx,vy,ux,uy");
@@ -367,7 +367,7 @@ fn steering_at_rest() -> SteeringInput {
 fn agent_rejects_bad_measurements_and_keeps_its_state() {
     let (f, g) = load();
     // agent 2 (index 1) measures agents 3 and 4
-    let mut a = Agent::from_formation(&f, 1, &g.controller, f.sample_time).unwrap();
+    let mut a = Agent::from_formation(&f, 1, g.continuous().unwrap(), f.sample_time).unwrap();
     let fresh = a.clone();
     let d23 = Vector3::new(0.1, 0.2, 0.0);
     let d24 = Vector3::new(-2.3, 0.4, 0.0);

@@ -23,7 +23,7 @@ fn paper_run(duration: f64) -> (Formation, formation_core::sim::SimResult) {
     let g = Gains::from_yaml_str(&text, "config/gains_paper.yaml").unwrap();
     let mut sc = f.scenario("sim1").unwrap().clone();
     sc.duration = duration;
-    let r = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let r = formation_core::sim::simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
     (f, r)
 }
 

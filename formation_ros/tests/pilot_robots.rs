@@ -133,7 +133,7 @@ fn run(
     };
     let mut agents: Vec<RobotAgentMachine> = (0..n)
         .map(|i| {
-            let a = Agent::from_formation(&f, i, &g.controller, dt).unwrap();
+            let a = Agent::from_formation(&f, i, g.continuous().unwrap(), dt).unwrap();
             RobotAgentMachine::new(a, i + 1, rules.clone()).unwrap()
         })
         .collect();

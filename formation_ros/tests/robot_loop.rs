@@ -133,7 +133,7 @@ fn run(output: Output, limits: Limits, lookahead: f64, lag: f64, duration: f64) 
     };
     let mut machines: Vec<RobotAgentMachine> = (0..n)
         .map(|i| {
-            let a = Agent::from_formation(&f, i, &g.controller, dt).unwrap();
+            let a = Agent::from_formation(&f, i, g.continuous().unwrap(), dt).unwrap();
             RobotAgentMachine::new(a, i + 1, rules.clone()).unwrap()
         })
         .collect();

@@ -463,7 +463,7 @@ mod tests {
         )
         .unwrap();
         let sc = f.scenario(scenario).unwrap().clone();
-        let c = compare(&f, &g.controller, &sc).unwrap();
+        let c = compare(&f, g.continuous().unwrap(), &sc).unwrap();
         (f, c)
     }
 

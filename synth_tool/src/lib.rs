@@ -10,6 +10,7 @@ pub mod analysis;
 pub mod ccl;
 pub mod certify;
 pub mod compare;
+pub mod discrete;
 pub mod error;
 pub mod lmi;
 pub mod output;

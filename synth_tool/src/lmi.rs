@@ -509,7 +509,24 @@ pub fn certificate_sdp(
     margin: f64,
     verbose: bool,
 ) -> (SolverStatus, Option<Vec<[DMatrix<f64>; 2]>>) {
-    let discs = [(0.0, region.r()), (region.qc(), region.rho())];
+    certificate_sdp_discs(mats, &region_discs(region), margin, verbose)
+}
+
+/// The two discs `(c, s)` of an s-plane region, `D(0, r)` and `D(qc, rho)`, in the order of
+/// the Lyapunov pairs.
+pub fn region_discs(region: &Region) -> [(f64, f64); 2] {
+    [(0.0, region.r()), (region.qc(), region.rho())]
+}
+
+/// [`certificate_sdp`] for any two discs `D(c, s)`: s-plane discs of a [`Region`] or z-plane
+/// discs of a sampled loop (`discrete::ZRegion`); the LMI is the Stein form of the disc either
+/// way.
+pub fn certificate_sdp_discs(
+    mats: &[DMatrix<f64>],
+    discs: &[(f64, f64); 2],
+    margin: f64,
+    verbose: bool,
+) -> (SolverStatus, Option<Vec<[DMatrix<f64>; 2]>>) {
     let mut n_var = 0;
     let mut bases = Vec::new();
     for a in mats {
@@ -612,7 +629,15 @@ pub fn stein_solution(a: &DMatrix<f64>, c: f64, s: f64) -> Option<DMatrix<f64>> 
 /// `s^2 P - (A - cI)^T P (A - cI) > 0` for both discs of every block. Returns the smallest
 /// eigenvalue found over all those matrices, normalised by the largest eigenvalue of P.
 pub fn check_certificate(mats: &[DMatrix<f64>], region: &Region, ps: &[[DMatrix<f64>; 2]]) -> f64 {
-    let discs = [(0.0, region.r()), (region.qc(), region.rho())];
+    check_certificate_discs(mats, &region_discs(region), ps)
+}
+
+/// [`check_certificate`] for any two discs `D(c, s)` (see [`certificate_sdp_discs`]).
+pub fn check_certificate_discs(
+    mats: &[DMatrix<f64>],
+    discs: &[(f64, f64); 2],
+    ps: &[[DMatrix<f64>; 2]],
+) -> f64 {
     let mut worst = f64::INFINITY;
     for (a, pb) in mats.iter().zip(ps.iter()) {
         let m = a.nrows();

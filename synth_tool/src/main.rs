@@ -57,12 +57,18 @@ enum Cmd {
         /// Damping floor kept by the refinement (implies --refine).
         #[arg(long)]
         min_damping: Option<f64>,
-        /// Sample time of the sampled-data check (s); default: the file's.
+        /// Sample time of the sampled-data check (s); default: the file's. With --discrete: the
+        /// design period (default: the formation's `sample_time`).
         #[arg(long)]
         dt: Option<f64>,
         /// Also write the run (history, statistics) as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Design the discrete controller (Phi, Gamma, K, H) of the sampled loop at --dt and
+        /// certify the sampled loop (also `synthesis.domain: discrete`); writes
+        /// `controller_discrete:`.
+        #[arg(long)]
+        discrete: bool,
     },
     /// The paper's comparison with Zhang and Chen (2017) (section 7, Figs. 7 and 9): runs a
     /// scenario with the gains and with the observer-based baseline, in process.
@@ -103,9 +109,18 @@ fn synth_cmd(
     min_damping: Option<f64>,
     dt: Option<f64>,
     json: Option<&Path>,
+    discrete: bool,
 ) -> Result<()> {
     use formation_core::config::Formulation;
     let formation = load_formation(config)?;
+    let discrete = discrete
+        || formation
+            .synthesis
+            .as_ref()
+            .is_some_and(|s| s.domain == formation_core::config::Domain::Discrete);
+    if discrete {
+        return discrete_cmd(&formation, out, report, quiet, min_damping, dt, json);
+    }
     let formulation = match formulation {
         None => None,
         Some("modal") => Some(Formulation::Modal),
@@ -180,6 +195,118 @@ fn synth_cmd(
     Ok(())
 }
 
+/// `analyze` of `controller_discrete:` gains: z-plane figures, ln(z)/dt, the certificate of the
+/// gains' z region.
+fn analyze_discrete_cmd(
+    formation: &Formation,
+    gains: &Gains,
+    d: &formation_core::DiscreteController,
+    json: bool,
+) -> Result<()> {
+    let region = gains
+        .meta
+        .z_region
+        .as_ref()
+        .map(synth_tool::discrete::ZRegion::from_raw)
+        .transpose()?;
+    let a = synth_tool::discrete::analyze_discrete(formation, d, region.as_ref())?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&a)?);
+    } else {
+        print!("{}", synth_tool::discrete::analysis_text(&a));
+    }
+    if let Err(e) = gains.discrete_at(formation) {
+        eprintln!("synth_tool: warning: {e}");
+    }
+    if let Err(e) = gains.check_fingerprint(formation) {
+        eprintln!("synth_tool: warning: {e}");
+    }
+    Ok(())
+}
+
+/// `synth --discrete`: the sampled-loop design of `synth_tool::discrete`.
+fn discrete_cmd(
+    formation: &Formation,
+    out: &Path,
+    report: Option<&Path>,
+    quiet: bool,
+    min_damping: Option<f64>,
+    dt: Option<f64>,
+    json: Option<&Path>,
+) -> Result<()> {
+    if let Some(z) = min_damping {
+        anyhow::ensure!(
+            (0.0..1.0).contains(&z),
+            "--min-damping must be in [0, 1), got {z}"
+        );
+    }
+    if let Some(dt) = dt {
+        anyhow::ensure!(dt.is_finite() && dt > 0.0, "--dt must be > 0, got {dt}");
+    }
+    let opts = synth_tool::discrete::DiscreteOptions {
+        dt,
+        min_damping,
+        ..Default::default()
+    };
+    let mut backend = synth_tool::lmi::Clarabel::default();
+    let mut progress = |it: &synth_tool::ccl::Iteration| {
+        if !quiet {
+            eprintln!(
+                "[{:>3}] {:<8} {:<8} dominant={:+.4} damping={:.4} |s|max={:.3} t={:.2}s {}",
+                it.iteration,
+                it.stage,
+                if it.accepted { "accepted" } else { "rejected" },
+                it.dominant_pole_real,
+                it.worst_damping,
+                it.max_modulus,
+                it.elapsed,
+                it.solver_notes.join(",")
+            );
+        }
+    };
+    let res =
+        synth_tool::discrete::synthesize_discrete(formation, &opts, &mut backend, &mut progress)?;
+    let text = synth_tool::discrete::gains_yaml(formation, &res)?;
+    std::fs::write(out, text).with_context(|| format!("cannot write {}", out.display()))?;
+    if let Some(j) = json {
+        let v = serde_json::json!({
+            "dt": res.controller.dt,
+            "certificate": res.certificate,
+            "measured": {
+                "dominant_pole_real": res.measured.0,
+                "worst_damping": res.measured.1,
+                "max_modulus": res.measured.2,
+                "max_abs_z": res.max_abs_z,
+                "phi_radius": res.phi_radius,
+            },
+            "poles_s": res.poles_s.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>(),
+            "poles_z": res.poles_z.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>(),
+            "history": res.refine.history,
+            "refine_evaluations": res.refine.evaluations,
+            "stop_reason": res.refine.stop_reason,
+            "notes": res.notes,
+            "seconds": res.seconds,
+        });
+        std::fs::write(j, serde_json::to_string_pretty(&v)?)
+            .with_context(|| format!("cannot write {}", j.display()))?;
+    }
+    if let Some(dir) = report {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let p = dir.join("report.md");
+        std::fs::write(&p, synth_tool::discrete::markdown_section(&res))
+            .with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    eprintln!("{}", synth_tool::discrete::summary(&res));
+    if !res.certificate.certified {
+        anyhow::bail!(
+            "the sampled loop could not be certified in {:?}; gains written to {} for inspection",
+            res.certificate.region,
+            out.display()
+        );
+    }
+    Ok(())
+}
+
 fn compare_cmd(config: &Path, gains: &Path, scenario: &str, out: &Path) -> Result<()> {
     let formation = load_formation(config)?;
     let gains = Gains::from_yaml_str(&read(gains)?, &gains.display().to_string())?;
@@ -188,7 +315,7 @@ fn compare_cmd(config: &Path, gains: &Path, scenario: &str, out: &Path) -> Resul
         eprintln!("synth_tool: warning: {e}");
     }
     let sc = formation.scenario(scenario)?;
-    let cmp = synth_tool::compare::compare(&formation, &gains.controller, sc)?;
+    let cmp = synth_tool::compare::compare(&formation, gains.continuous()?, sc)?;
     let json = synth_tool::compare::to_json(&cmp, &config.display().to_string(), &gains.source);
     synth_tool::compare::write(out, &cmp, &json, &formation.name)?;
     // the summary is informative only: a closed stdout (`| head`) is not an error
@@ -242,6 +369,7 @@ fn run() -> Result<()> {
             min_damping,
             dt,
             json,
+            discrete,
         } => synth_cmd(
             &config,
             &out,
@@ -252,6 +380,7 @@ fn run() -> Result<()> {
             min_damping,
             dt,
             json.as_deref(),
+            discrete,
         ),
         Cmd::Analyze {
             config,
@@ -265,13 +394,16 @@ fn run() -> Result<()> {
                 Some(g) => {
                     let gains = Gains::from_yaml_str(&read(g)?, &g.display().to_string())?;
                     gains.check_dimensions(&formation)?;
+                    if let formation_core::ControlLaw::Discrete(d) = &gains.law {
+                        return analyze_discrete_cmd(&formation, &gains, d, json);
+                    }
                     if let Some(r) = gains.meta.region {
                         regions.push((
                             "gains".into(),
                             Region::new(r.r, r.qc, r.rho, &gains.source, "design.region")?,
                         ));
                     }
-                    (gains.controller, gains.meta.graph_fingerprint)
+                    (gains.continuous()?.clone(), gains.meta.graph_fingerprint)
                 }
                 None => {
                     let c = formation.initial_controller.clone().with_context(|| {

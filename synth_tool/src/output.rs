@@ -55,6 +55,7 @@ pub fn gains_yaml(formation: &Formation, res: &SynthOutput) -> Result<String> {
             qc: res.region.qc(),
             rho: res.region.rho(),
         }),
+        z_region: None,
         certified_damping: res.damping_floor,
         dominant_pole_real: Some(res.analysis.dominant_pole_real),
         worst_damping: Some(res.analysis.worst_damping),

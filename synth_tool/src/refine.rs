@@ -119,14 +119,14 @@ fn max_violation(v: &Option<Vec<f64>>) -> f64 {
 }
 
 /// Smooth maximum `tau log sum exp(v / tau)` (>= max v, within tau ln(len)).
-fn soft_max(v: &[f64], tau: f64) -> f64 {
+pub(crate) fn soft_max(v: &[f64], tau: f64) -> f64 {
     let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     m + tau * v.iter().map(|x| ((x - m) / tau).exp()).sum::<f64>().ln()
 }
 
 /// BFGS with central finite-difference gradients and a backtracking line search on a smooth
 /// function; stops after `max_iter` iterations or when `done(x)` holds.
-fn bfgs(
+pub(crate) fn bfgs(
     f: &mut dyn FnMut(&[f64]) -> f64,
     x0: &[f64],
     max_iter: usize,

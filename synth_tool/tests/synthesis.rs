@@ -41,7 +41,7 @@ fn both_formulations_give_the_same_poles_and_verdicts() {
     );
     assert_eq!(full.len(), 1);
     assert_eq!(full[0].dim(), 15);
-    let th = space.theta(&g.controller);
+    let th = space.theta(g.continuous().unwrap());
     let pm = ccl::block_poles(&modal, &th).unwrap();
     let pf = ccl::block_poles(&full, &th).unwrap();
     // modal realified blocks hold 5 + 10 = 15 poles, like the reduced realization
@@ -49,15 +49,15 @@ fn both_formulations_give_the_same_poles_and_verdicts() {
     assert!(
         synth_tool::analysis::max_matching_distance(
             &pm,
-            &model.formation_poles(&g.controller).unwrap()
+            &model.formation_poles(g.continuous().unwrap()).unwrap()
         ) < 1e-9
     );
     for (region, want) in [
         (Region::new(28.0, -30.0, 29.54, "t", "r").unwrap(), true),
         (Region::new(28.0, -30.0, 29.30, "t", "r").unwrap(), false),
     ] {
-        let mm = ccl::block_matrices(&modal, &space, &g.controller);
-        let mf = ccl::block_matrices(&full, &space, &g.controller);
+        let mm = ccl::block_matrices(&modal, &space, g.continuous().unwrap());
+        let mf = ccl::block_matrices(&full, &space, g.continuous().unwrap());
         let cm = synth_tool::certify::certify(&mm, &region, &pm);
         let cf = synth_tool::certify::certify(&mf, &region, &pf);
         assert_eq!(cm.certified, want, "modal {cm:?}");
@@ -70,7 +70,7 @@ fn certificate_is_checked_independently_of_the_solver() {
     let g = paper_gains();
     let (_, space, modal) = setup(Formulation::Modal);
     let region = Region::new(28.0, -30.0, 29.54, "t", "r").unwrap();
-    let mats = ccl::block_matrices(&modal, &space, &g.controller);
+    let mats = ccl::block_matrices(&modal, &space, g.continuous().unwrap());
     let (status, ps) = lmi::certificate_sdp(&mats, &region, 1e-7, false);
     assert!(matches!(
         status,
@@ -237,7 +237,7 @@ fn gains_yaml_round_trips_through_the_golden_format() {
         }),
         ..Default::default()
     };
-    let text = Gains::to_yaml(&g.controller, &meta).unwrap();
+    let text = Gains::to_yaml(g.continuous().unwrap(), &meta).unwrap();
     let path = root().join("synth_tool/tests/golden/gains_paper.yaml");
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
         std::fs::write(&path, &text).unwrap();
@@ -246,7 +246,7 @@ fn gains_yaml_round_trips_through_the_golden_format() {
         std::fs::read_to_string(&path).expect("golden file (regenerate with UPDATE_GOLDEN=1)");
     assert_eq!(text, golden);
     let back = Gains::from_yaml_str(&text, "golden").unwrap();
-    assert_eq!(back.controller, g.controller);
+    assert_eq!(back.law, g.law);
     back.check_fingerprint(&f).unwrap();
 }
 

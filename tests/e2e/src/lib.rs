@@ -199,7 +199,7 @@ pub fn paper() -> (Formation, Gains) {
 pub fn reference_csv(scenario: &str) -> String {
     let (f, g) = paper();
     let sc = f.scenario(scenario).unwrap().clone();
-    let r = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let r = formation_core::sim::simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
     formation_core::sim::trajectory_csv(&r)
 }
 
@@ -305,7 +305,7 @@ pub fn reference_csv_for(scenario: &str, duration: f64) -> String {
     let (f, g) = paper();
     let mut sc = f.scenario(scenario).unwrap().clone();
     sc.duration = duration;
-    let r = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let r = formation_core::sim::simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
     formation_core::sim::trajectory_csv(&r)
 }
 

@@ -740,7 +740,8 @@ fn three_dof_tumble_over_dds_equals_in_process_simulation() {
     .unwrap();
     let (_, g) = paper();
     let sc = f.scenario("tumble").unwrap().clone();
-    let sim = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let sim =
+        formation_core::sim::simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
     let reference = formation_core::sim::trajectory_csv(&sim);
     let csv = r.csv();
     assert!(csv.starts_with("t,agent,px,py,pz,"), "3-DOF columns");

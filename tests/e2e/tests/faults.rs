@@ -63,7 +63,7 @@ fn lockstep_restarted_agent_rejoins_with_state_zero_as_the_simulation_says() {
         r.assert_ok();
         let reference = simulate_with(
             &f,
-            &g.controller,
+            g.continuous().unwrap(),
             &sc,
             f.sample_time,
             &SimOptions {
@@ -73,7 +73,8 @@ fn lockstep_restarted_agent_rejoins_with_state_zero_as_the_simulation_says() {
         )
         .unwrap();
         let diff = max_difference(&r.csv(), &trajectory_csv(&reference));
-        let plain = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+        let plain =
+            formation_core::sim::simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
         let moved = max_difference(&r.csv(), &trajectory_csv(&plain));
         let l = r.log(process);
         eprintln!(
@@ -352,9 +353,10 @@ fn lockstep_delayed_commands_follow_the_delay_margin() {
     let t = Instant::now();
     let (f, g) = paper();
     let model = formation_core::FormationModel::new(&f.graph).unwrap();
-    let margin = formation_core::sampled::delay_margin(&model, &g.controller, f.sample_time, 50)
-        .unwrap()
-        .expect("stable without delay");
+    let margin =
+        formation_core::sampled::delay_margin(&model, g.continuous().unwrap(), f.sample_time, 50)
+            .unwrap()
+            .expect("stable without delay");
     let mut sc = f.scenario("sim1").unwrap().clone();
     sc.duration = 40.0;
     let mut finals = Vec::new();
@@ -377,7 +379,7 @@ fn lockstep_delayed_commands_follow_the_delay_margin() {
         r.assert_ok();
         let reference = simulate_with(
             &f,
-            &g.controller,
+            g.continuous().unwrap(),
             &sc,
             f.sample_time,
             &SimOptions {

@@ -28,7 +28,8 @@ fn swarm100_lockstep_over_dds_equals_the_in_process_simulation() {
     assert_eq!(f.agents(), 100);
     let mut sc = f.scenario("converge").unwrap().clone();
     sc.duration = DURATION;
-    let reference = formation_core::sim::simulate(&f, &g.controller, &sc, f.sample_time).unwrap();
+    let reference =
+        formation_core::sim::simulate(&f, g.continuous().unwrap(), &sc, f.sample_time).unwrap();
     let d = format!("{DURATION}");
     let run = launch(
         "swarm100_lockstep",
