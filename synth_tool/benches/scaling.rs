@@ -175,6 +175,7 @@ fn main() {
                     max_feedthrough: None,
                     graphs: Vec::new(),
                     robust: formation_core::config::Robust::None,
+                    domain: formation_core::config::Domain::Continuous,
                 };
                 let blocks = lmi::blocks(&model, &space, form);
                 let t = Instant::now();

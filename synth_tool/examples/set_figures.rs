@@ -15,15 +15,16 @@ fn main() {
     let run = || -> Result<String, Box<dyn std::error::Error>> {
         let f = Formation::from_yaml_str(&std::fs::read_to_string(&args[1])?, &args[1])?;
         let g = Gains::from_yaml_str(&std::fs::read_to_string(&args[2])?, &args[2])?;
+        let c = g.continuous()?.clone();
         let set = robust::BlockSet::from_formation(&f)?;
         let report = (!set.is_plain())
-            .then(|| robust::analyze_set(&set, &g.controller, &f.shape))
+            .then(|| robust::analyze_set(&set, &c, &f.shape))
             .transpose()?;
-        let peaks = robust::peak_commands(&f, &g.controller)?;
+        let peaks = robust::peak_commands(&f, &c)?;
         Ok(robust::markdown_section(
             report.as_ref(),
             f.synthesis.as_ref().and_then(|s| s.max_feedthrough),
-            synth_tool::lmi::feedthrough_norm(&g.controller.h),
+            synth_tool::lmi::feedthrough_norm(&c.h),
             &peaks,
         ))
     };

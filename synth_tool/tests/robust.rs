@@ -22,7 +22,9 @@ fn gains43() -> Controller {
     let text = std::fs::read_to_string(root().join("config/gains_paper.yaml")).unwrap();
     Gains::from_yaml_str(&text, "gains_paper.yaml")
         .unwrap()
-        .controller
+        .continuous()
+        .unwrap()
+        .clone()
 }
 
 /// The refinement over the whole set from the file's initial controller (the paper's (43)),
