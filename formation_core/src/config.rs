@@ -142,6 +142,10 @@ pub struct RawSynthesis {
     /// Margin of the strict LMIs (`<= -margin I`), relative to the scaled LMI.
     #[serde(default = "default_margin")]
     pub lmi_margin: f64,
+    /// Refuse an initial controller that misses the initial region (default false: start
+    /// from the smallest region of the shaping family that holds it, synth_tool's any start).
+    #[serde(default)]
+    pub strict_start: bool,
 }
 
 fn yes() -> bool {
@@ -450,6 +454,8 @@ pub struct SynthesisSpec {
     pub check_dt: f64,
     /// LMI margin.
     pub lmi_margin: f64,
+    /// Refuse an initial controller outside the initial region (no any start).
+    pub strict_start: bool,
 }
 
 /// Validated pilot.
@@ -1067,6 +1073,7 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
         refine,
         check_dt,
         lmi_margin: s.lmi_margin,
+        strict_start: s.strict_start,
     })
 }
 

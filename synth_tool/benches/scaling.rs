@@ -171,6 +171,7 @@ fn main() {
                     refine: None,
                     check_dt: 0.01,
                     lmi_margin: 1e-7,
+                    strict_start: false,
                 };
                 let blocks = lmi::blocks(&model, &space, form);
                 let t = Instant::now();

@@ -68,6 +68,9 @@ pub struct AnalysisReport {
     pub fingerprint_matches: Option<bool>,
     /// Sampled-data poles (ln z / dt) at `sampled_dt`, when requested.
     pub sampled: Option<SampledCheck>,
+    /// Damping floor certified by the conic-sector LMI ([`crate::certify::certified_damping`];
+    /// None: not even stability certified) and the certificate's method.
+    pub certified_damping: Option<(f64, String)>,
 }
 
 /// Sampled-data check at a deployment rate.
@@ -166,6 +169,8 @@ pub fn analyze(
         graph_fingerprint: formation.graph.fingerprint(),
         fingerprint_matches: fingerprint.map(|f| f == formation.graph.fingerprint()),
         sampled,
+        certified_damping: crate::certify::gains_certified_damping(&model, c)
+            .map(|(z, v)| (z, v.method)),
     })
 }
 
@@ -297,6 +302,16 @@ pub fn render_text(r: &AnalysisReport) -> String {
         "worst damping: {:.4} (at {})",
         r.worst_damping,
         fmtc(&r.worst_damped_pole)
+    );
+    let _ = writeln!(
+        s,
+        "certified damping (conic sector LMI, re-checked by eigenvalues): {}",
+        r.certified_damping
+            .as_ref()
+            .map_or("none".to_string(), |(z, m)| format!(
+                "{z:.4} ({m} certificate; measured {:.4})",
+                r.worst_damping
+            ))
     );
     let _ = writeln!(s, "largest modulus: {:.4}", r.max_modulus);
     let _ = writeln!(

@@ -89,6 +89,9 @@ pub struct CclResult {
     pub stop_reason: String,
     /// Whether the requested target was reached.
     pub target_reached: bool,
+    /// How the run started when the initial controller missed the initial region (any start,
+    /// [`crate::start`]); None for a start inside the initial region.
+    pub start: Option<crate::start::StartInfo>,
 }
 
 /// What a shaping leg tightens.
@@ -108,6 +111,14 @@ pub enum FamilyKind {
         from: (f64, f64),
         /// End `(qc, rho)`.
         to: (f64, f64),
+    },
+    /// Move `(r, qc, rho)` on the straight line from `from` (t = 0) to `to` (t = 1): the
+    /// approach from an any-start region to the configured initial region.
+    Approach {
+        /// Start `[r, qc, rho]`.
+        from: [f64; 3],
+        /// End `[r, qc, rho]`.
+        to: [f64; 3],
     },
 }
 
@@ -139,13 +150,13 @@ impl Family {
             FamilyKind::R => self.base.r(),
             FamilyKind::Sigma => self.base.sigma(),
             FamilyKind::Damping => self.base.disc_damping(),
-            FamilyKind::Path { .. } => 0.0,
+            FamilyKind::Path { .. } | FamilyKind::Approach { .. } => 0.0,
         }
     }
     /// Direction of tightening: -1 (decrease) or +1 (increase).
     pub fn direction(&self) -> f64 {
         match self.kind {
-            FamilyKind::Damping | FamilyKind::Path { .. } => 1.0,
+            FamilyKind::Damping | FamilyKind::Path { .. } | FamilyKind::Approach { .. } => 1.0,
             _ => -1.0,
         }
     }
@@ -171,6 +182,11 @@ impl Family {
                     "path",
                 )
                 .ok()
+            }
+            FamilyKind::Approach { from, to } => {
+                let t = t.clamp(0.0, 1.0);
+                let at = |k: usize| from[k] + t * (to[k] - from[k]);
+                Region::new(at(0), at(1), at(2), "start", "approach").ok()
             }
         }
     }
@@ -740,6 +756,7 @@ pub fn run_ccl(
         stats: state.stats,
         stop_reason,
         target_reached,
+        start: None,
     })
 }
 

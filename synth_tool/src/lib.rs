@@ -16,6 +16,7 @@ pub mod output;
 pub mod refine;
 pub mod report;
 pub mod sampled;
+pub mod start;
 pub mod synth;
 
 pub use error::{Result, SynthError};

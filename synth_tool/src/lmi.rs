@@ -636,3 +636,177 @@ pub fn design_dof(design: DesignMode, dof: usize) -> usize {
         DesignMode::Full => dof,
     }
 }
+
+// ------------------------------------------------------------------ conic sector (damping)
+
+/// The rotated block of the conic sector of damping `zeta` (Chilali and Gahinet 1996), with
+/// `theta = arccos(zeta)`: `A_s = [[sin(theta) A, cos(theta) A], [-cos(theta) A, sin(theta) A]]`,
+/// the real form of `e^{-i(pi/2 - theta)} A`. Its spectrum is every eigenvalue `z` of `A`
+/// turned by `-(pi/2 - theta)` and by `+(pi/2 - theta)` (A is real, its spectrum is closed under
+/// conjugation), so `A_s` is Hurwitz exactly when every eigenvalue of `A` lies strictly inside
+/// the sector `|Im z| < -tan(theta) Re z`, i.e. has damping `-Re z / |z| > zeta`. With
+/// `X = diag(P, P)`, `A_s X + X A_s^T` is the sector LMI
+/// `[[sin(theta) (A P + P A^T), cos(theta) (A P - P A^T)], [cos(theta) (P A^T - A P), sin(theta) (A P + P A^T)]]`.
+pub fn sector_rotated(a: &DMatrix<f64>, zeta: f64) -> DMatrix<f64> {
+    let s = (1.0 - zeta * zeta).max(0.0).sqrt();
+    let c = zeta;
+    let m = a.nrows();
+    let mut out = DMatrix::zeros(2 * m, 2 * m);
+    out.view_mut((0, 0), (m, m)).copy_from(&(a * s));
+    out.view_mut((m, m), (m, m)).copy_from(&(a * s));
+    out.view_mut((0, m), (m, m)).copy_from(&(a * c));
+    out.view_mut((m, 0), (m, m)).copy_from(&(a * -c));
+    out
+}
+
+/// `X` of the sector LMI from a certificate: `diag(P, P)` for an `m x m` `P` (the form of the
+/// SDP), the matrix itself when it is already `2m x 2m` (the Lyapunov-equation candidate).
+fn sector_x(m: usize, p: &DMatrix<f64>) -> DMatrix<f64> {
+    if p.nrows() == 2 * m {
+        return p.clone();
+    }
+    let mut x = DMatrix::zeros(2 * m, 2 * m);
+    x.view_mut((0, 0), (m, m)).copy_from(p);
+    x.view_mut((m, m), (m, m)).copy_from(p);
+    x
+}
+
+/// Normalisation of the sector LMI of `a`: `2 |A|_F` bounds the norm of `A_s X + X A_s^T` by
+/// `2 |A|_F |X|`.
+fn sector_scale(a: &DMatrix<f64>) -> f64 {
+    (2.0 * a.norm()).max(1e-300)
+}
+
+/// The sector LMI `-(A_s X + X A_s^T) / (2 |A|_F)` of [`sector_rotated`] at a certificate `p`
+/// (`m x m`, used as `diag(P, P)`, or `2m x 2m`): positive definite iff the inequality holds.
+pub fn sector_lmi(a: &DMatrix<f64>, zeta: f64, p: &DMatrix<f64>) -> DMatrix<f64> {
+    let m = a.nrows();
+    let x = sector_x(m, p);
+    let r = sector_rotated(a, zeta);
+    -(&r * &x + &x * r.transpose()) / sector_scale(a)
+}
+
+/// Independent eigenvalue check of a sector certificate: the smallest of `lambda_min(X)` and
+/// `lambda_min(-(A_s X + X A_s^T)) / (2 |A|_F)`, both divided by `lambda_max(X)`, over the
+/// blocks (each in `[-1, 1]`; positive: the damping of every eigenvalue exceeds `zeta`).
+pub fn check_sector(mats: &[DMatrix<f64>], zeta: f64, ps: &[DMatrix<f64>]) -> f64 {
+    let mut worst = f64::INFINITY;
+    if mats.len() != ps.len() {
+        return f64::NEG_INFINITY;
+    }
+    for (a, p) in mats.iter().zip(ps) {
+        let m = a.nrows();
+        if p.nrows() != m && p.nrows() != 2 * m {
+            return f64::NEG_INFINITY;
+        }
+        let x = sector_x(m, p);
+        let xmax = formation_core::linalg::max_sym_eigenvalue(&x);
+        if !(xmax > 0.0 && xmax.is_finite()) {
+            return f64::NEG_INFINITY;
+        }
+        let lx = formation_core::linalg::min_sym_eigenvalue(&x) / xmax;
+        let ll = formation_core::linalg::min_sym_eigenvalue(&sector_lmi(a, zeta, p)) / xmax;
+        if !(lx.is_finite() && ll.is_finite()) {
+            return f64::NEG_INFINITY;
+        }
+        worst = worst.min(lx).min(ll);
+    }
+    worst
+}
+
+/// Bound on the sector certificates of [`sector_sdp`]: `I <= P <= SECTOR_P_BOUND I`.
+pub const SECTOR_P_BOUND: f64 = 1e4;
+
+/// Sector certificate SDP for fixed blocks, one convex SDP in the P's alone: for each block a
+/// symmetric `P` with `I <= P <= SECTOR_P_BOUND I` and
+/// `-(A_s diag(P, P) + diag(P, P) A_s^T) / (2 |A|_F) >= t I` ([`sector_rotated`]),
+/// maximising the sum of the margins `t <= 1` (a certificate deep inside the feasible set, so
+/// that the solver's tolerance does not eat it: minimising trace P instead ends on the
+/// boundary). Returns the P's when the solver succeeds; they are data for [`check_sector`],
+/// not a verdict.
+pub fn sector_sdp(
+    mats: &[DMatrix<f64>],
+    zeta: f64,
+    verbose: bool,
+) -> (SolverStatus, Option<Vec<DMatrix<f64>>>) {
+    let mut n_var = 0;
+    let mut bases = Vec::new();
+    for a in mats {
+        bases.push(n_var);
+        n_var += tri(a.nrows()) + 1;
+    }
+    let mut cost = vec![0.0; n_var];
+    let mut bld = Builder::new();
+    for (bi, a) in mats.iter().enumerate() {
+        let m = a.nrows();
+        let pb = bases[bi];
+        let tcol = pb + tri(m);
+        cost[tcol] = -1.0;
+        // P - I >= 0 and bound I - P >= 0
+        let o = bld.open(m);
+        let o2 = bld.open(m);
+        for j in 0..m {
+            for i in 0..=j {
+                bld.var(o, i, j, scol(pb, i, j), 1.0);
+                bld.var(o2, i, j, scol(pb, i, j), -1.0);
+            }
+            bld.cst(o, j, j, -1.0);
+            bld.cst(o2, j, j, SECTOR_P_BOUND);
+        }
+        // sector LMI (linear in P): the coefficient of p_uv is its value at E_uv; minus t I
+        let o = bld.open(2 * m);
+        for v in 0..m {
+            for u in 0..=v {
+                let col = scol(pb, u, v);
+                let mut e = DMatrix::zeros(m, m);
+                e[(u, v)] = 1.0;
+                e[(v, u)] = 1.0;
+                let le = sector_lmi(a, zeta, &e);
+                for j in 0..2 * m {
+                    for i in 0..=j {
+                        if le[(i, j)] != 0.0 {
+                            bld.var(o, i, j, col, le[(i, j)]);
+                        }
+                    }
+                }
+            }
+        }
+        for k in 0..2 * m {
+            bld.var(o, k, k, tcol, -1.0);
+        }
+        // t <= 1
+        let o = bld.open(1);
+        bld.cst(o, 0, 0, 1.0);
+        bld.var(o, 0, 0, tcol, -1.0);
+    }
+    let (status, x, _, _, _, _) = solve(n_var, cost, bld, verbose);
+    if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+        || x.iter().any(|v| !v.is_finite())
+    {
+        return (status, None);
+    }
+    let ps = mats
+        .iter()
+        .enumerate()
+        .map(|(bi, a)| sym_from(&x, bases[bi], a.nrows()))
+        .collect();
+    (status, Some(ps))
+}
+
+/// The Lyapunov-equation candidate of the sector of damping `zeta`: the solution `X` (`2m x 2m`)
+/// of `A_s X + X A_s^T = -I` ([`sector_rotated`]), which is positive definite exactly when
+/// `A_s` is Hurwitz, i.e. when every eigenvalue of `a` has damping above `zeta` (Lyapunov's
+/// theorem applied to `A_s`). Used when the SDP solver struggles; checked by
+/// [`check_sector`] like any other certificate. None when the linear system is singular.
+pub fn sector_lyapunov(a: &DMatrix<f64>, zeta: f64) -> Option<DMatrix<f64>> {
+    let r = sector_rotated(a, zeta);
+    let n = r.nrows();
+    let i = DMatrix::<f64>::identity(n, n);
+    // vec(R X) = (I (x) R) vec X, vec(X R^T) = (R (x) I) vec X
+    let op = i.kronecker(&r) + r.kronecker(&i);
+    let rhs = -nalgebra::DVector::from_column_slice(i.as_slice());
+    let sol = op.lu().solve(&rhs)?;
+    let x = DMatrix::from_column_slice(n, n, sol.as_slice());
+    let x = (&x + x.transpose()) * 0.5;
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}

@@ -63,6 +63,10 @@ enum Cmd {
         /// Also write the run (history, statistics) as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Refuse an initial controller that misses the initial region (default: start from
+        /// the smallest region of the shaping family it satisfies).
+        #[arg(long)]
+        strict_start: bool,
     },
     /// The paper's comparison with Zhang and Chen (2017) (section 7, Figs. 7 and 9): runs a
     /// scenario with the gains and with the observer-based baseline, in process.
@@ -103,6 +107,7 @@ fn synth_cmd(
     min_damping: Option<f64>,
     dt: Option<f64>,
     json: Option<&Path>,
+    strict_start: bool,
 ) -> Result<()> {
     use formation_core::config::Formulation;
     let formation = load_formation(config)?;
@@ -126,9 +131,15 @@ fn synth_cmd(
         refine_min_damping: min_damping,
         refine,
         dt,
+        strict_start,
     };
     let mut backend = synth_tool::lmi::Clarabel::default();
     let mut progress = |it: &synth_tool::ccl::Iteration| {
+        if it.iteration == 0 && it.stage == "start" {
+            // the any-start region: one line, also with --quiet
+            eprintln!("synth_tool: {}", it.solver_notes.join("; "));
+            return;
+        }
         if !quiet {
             eprintln!(
                 "[{:>3}] {:<6} {:<8} r={:.3} qc={:.4} rho={:.4} sigma={:+.4}  dominant={:+.4} damping={:.4} |z|max={:.3} steps={} t={:.2}s{}",
@@ -242,6 +253,7 @@ fn run() -> Result<()> {
             min_damping,
             dt,
             json,
+            strict_start,
         } => synth_cmd(
             &config,
             &out,
@@ -252,6 +264,7 @@ fn run() -> Result<()> {
             min_damping,
             dt,
             json.as_deref(),
+            strict_start,
         ),
         Cmd::Analyze {
             config,

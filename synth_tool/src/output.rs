@@ -55,15 +55,56 @@ pub fn gains_yaml(formation: &Formation, res: &SynthOutput) -> Result<String> {
             qc: res.region.qc(),
             rho: res.region.rho(),
         }),
-        certified_damping: res.damping_floor,
+        certified_damping: res
+            .certificate
+            .best_damping(res.damping_floor)
+            .map(|(z, _)| round_down(z, 4)),
         dominant_pole_real: Some(res.analysis.dominant_pole_real),
         worst_damping: Some(res.analysis.worst_damping),
         max_modulus: Some(res.analysis.max_modulus),
         certified: Some(res.certificate.certified),
         statistics: stats,
-        notes: Some(format!("ccl stopped: {}", res.ccl.stop_reason)),
+        notes: Some(format!(
+            "ccl stopped: {}; {}{}",
+            res.ccl.stop_reason,
+            damping_note(res),
+            res.ccl
+                .start
+                .as_ref()
+                .map_or(String::new(), |st| format!("; {}", st.describe()))
+        )),
     };
     Ok(Gains::to_yaml(&res.controller, &meta)?)
+}
+
+/// Which certificate gives `design.certified_damping` (the larger of the conic sector's and the
+/// certified disc's floor), and the worst damping measured from the poles.
+pub fn damping_note(res: &SynthOutput) -> String {
+    let c = &res.certificate;
+    let which = match c.best_damping(res.damping_floor) {
+        Some((z, "disc")) => format!("certified damping {z:.4} by the region's disc"),
+        Some((z, _)) => format!(
+            "certified damping {z:.4} by the conic sector (Chilali-Gahinet, {} certificate)",
+            c.damping_method
+        ),
+        None => "damping not certified".into(),
+    };
+    let disc = match res.damping_floor {
+        Some(f) if c.certified => format!(", disc floor {f:.4}"),
+        _ => String::new(),
+    };
+    format!(
+        "{which}{disc}, sector {}, measured damping {:.4}",
+        c.certified_damping
+            .map_or("not certified".to_string(), |z| format!("{z:.4}")),
+        c.measured_damping
+    )
+}
+
+/// `x` rounded down to `d` decimals (a certified floor must not be rounded up).
+fn round_down(x: f64, d: i32) -> f64 {
+    let p = 10f64.powi(d);
+    (x * p).floor() / p
 }
 
 fn round(x: f64, d: i32) -> f64 {
@@ -77,6 +118,11 @@ pub fn run_json(res: &SynthOutput) -> serde_json::Value {
         "region": [res.region.r(), res.region.qc(), res.region.rho()],
         "sigma": res.region.sigma(),
         "damping_floor": res.damping_floor,
+        "certified_damping": res.certificate.best_damping(res.damping_floor).map(|b| b.0),
+        "certified_damping_by": res.certificate.best_damping(res.damping_floor).map(|b| b.1),
+        "sector_certified_damping": res.certificate.certified_damping,
+        "measured_damping": res.analysis.worst_damping,
+        "start": res.ccl.start,
         "dominant_pole_real": res.analysis.dominant_pole_real,
         "worst_damping": res.analysis.worst_damping,
         "max_modulus": res.analysis.max_modulus,
@@ -95,7 +141,7 @@ pub fn run_json(res: &SynthOutput) -> serde_json::Value {
 /// One summary line.
 pub fn summary(res: &SynthOutput) -> String {
     format!(
-        "synth_tool: region r = {:.3}, qc = {:.4}, rho = {:.4} (sigma = {:.4}{}), dominant pole {:.4}, worst damping {:.4}, |z|max {:.3}; {} outer iterations ({} accepted, {} by extrapolation), {} SDPs ({} failed), {:.2} s; certificate: {}",
+        "synth_tool: region r = {:.3}, qc = {:.4}, rho = {:.4} (sigma = {:.4}{}), dominant pole {:.4}, measured damping {:.4}, certified damping {}, |z|max {:.3}; {} outer iterations ({} accepted, {} by extrapolation), {} SDPs ({} failed), {:.2} s; certificate: {}",
         res.region.r(),
         res.region.qc(),
         res.region.rho(),
@@ -103,6 +149,12 @@ pub fn summary(res: &SynthOutput) -> String {
         res.damping_floor.map_or(String::new(), |z| format!(", damping floor {z:.3}")),
         res.analysis.dominant_pole_real,
         res.analysis.worst_damping,
+        res.certificate
+            .best_damping(res.damping_floor)
+            .map_or("none".to_string(), |(z, by)| format!(
+                "{z:.4} ({})",
+                if by == "disc" { "disc" } else { "conic sector" }
+            )),
         res.analysis.max_modulus,
         res.ccl.stats.outer_iterations,
         res.ccl.stats.accepted,

@@ -363,6 +363,110 @@ pub fn refine(
     })
 }
 
+/// Result of the pole-based search for a stabilising controller ([`stabilise`]).
+#[derive(Debug, Clone)]
+pub struct Stabilised {
+    /// Best controller found (stabilising when `stable`).
+    pub controller: Controller,
+    /// Every formation pole with `Re z < -0.01 s` and `max Re eig(F~) < -0.05`, `s` the scale
+    /// of the start (see [`stabilise`]).
+    pub stable: bool,
+    /// Largest normalised violation at the end (negative: `stable`).
+    pub violation: f64,
+    /// Objective evaluations.
+    pub evaluations: usize,
+    /// Seconds.
+    pub seconds: f64,
+}
+
+/// Normalised violations of stability: `Re z / s + 0.01` for every formation pole,
+/// `(|z| - 0.98 r) / r` (the bandwidth bound), and `(max Re eig(F~) + 0.05) / s`.
+fn stability_violations(
+    space: &ParamSpace,
+    blocks: &[AffineBlock],
+    theta: &[f64],
+    s: f64,
+    r: f64,
+) -> Option<Vec<f64>> {
+    let poles = ccl::block_poles(blocks, theta).ok()?;
+    let mut v = Vec::with_capacity(2 * poles.len() + 1);
+    for z in &poles {
+        v.push(z.re / s + 0.01);
+        v.push((z.norm() - 0.98 * r) / r);
+    }
+    let fab = formation_core::poles::non_integrator_abscissa(&space.controller(theta)).ok()?;
+    v.push((fab + 0.05) / s);
+    v.iter().all(|x| x.is_finite()).then_some(v)
+}
+
+/// Pole-based search for a stabilising controller, the refinement's machinery with the decay
+/// target replaced by stability: BFGS on the smooth maximum (log-sum-exp, temperatures
+/// lowered in rounds) of [`stability_violations`], i.e. it minimises the largest real part of
+/// the formation poles and of eig(F~) (scaled by `s = max(1, max |z|)` at `start`) while
+/// keeping `|z| <= 0.98 r`, and stops as soon as every formation pole has `Re z < -0.01 s` and
+/// `max Re eig(F~) < -0.05`. Starts: `start`, then (SISO order 3 with integral structure)
+/// the refinement's pole-placement controllers. The result is data: `stable` says whether it
+/// succeeded.
+pub fn stabilise(
+    space: &ParamSpace,
+    blocks: &[AffineBlock],
+    start: &Controller,
+    r: f64,
+) -> Result<Stabilised> {
+    let t1 = Instant::now();
+    let theta0 = space.theta(start);
+    let poles0 = ccl::block_poles(blocks, &theta0)?;
+    let s = poles0.iter().map(|z| z.norm()).fold(1.0, f64::max);
+    let r = r.max(1.05 * poles0.iter().map(|z| z.norm()).fold(0.0, f64::max));
+    let exact = |x: &[f64]| max_violation(&stability_violations(space, blocks, x, s, r));
+    let mut starts = vec![theta0.clone()];
+    if space.n == 1 && space.q == 3 && space.integral {
+        for pattern in [[1.0, 1.5, 2.0, 2.5, 3.0], [1.0, 1.0, 1.0, 1.0, 1.0]] {
+            let poles: Vec<C64> = pattern
+                .iter()
+                .enumerate()
+                .map(|(k, p)| C64::new(-0.5 * p * (1.0 + 0.01 * k as f64), 0.0))
+                .collect();
+            if let Ok(c) = formation_core::lti::controller_from_poles(&poles, true, "stabilise") {
+                starts.push(space.theta(&c));
+            }
+        }
+    }
+    let mut evals = 0usize;
+    let mut best = (theta0.clone(), exact(&theta0));
+    for st in &starts {
+        let mut x = st.clone();
+        for tau in [0.05, 0.02, 0.008, 0.003] {
+            let mut count = 0usize;
+            let mut f = |xx: &[f64]| {
+                count += 1;
+                stability_violations(space, blocks, xx, s, r)
+                    .map_or(f64::INFINITY, |v| soft_max(&v, tau))
+            };
+            let mut done = |xx: &[f64]| exact(xx) < 0.0;
+            x = bfgs(&mut f, &x, 300, &mut done);
+            evals += count;
+            let mv = exact(&x);
+            if mv < best.1 {
+                best = (x.clone(), mv);
+            }
+            if best.1 < 0.0 {
+                break;
+            }
+        }
+        if best.1 < 0.0 {
+            break;
+        }
+    }
+    Ok(Stabilised {
+        controller: space.controller(&best.0),
+        stable: best.1 < 0.0,
+        violation: best.1,
+        evaluations: evals,
+        seconds: t1.elapsed().as_secs_f64(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -48,6 +48,8 @@ pub struct Overrides {
     pub refine: bool,
     /// Sampled-data check rate.
     pub dt: Option<f64>,
+    /// Refuse an initial controller outside the initial region (`--strict-start`).
+    pub strict_start: bool,
 }
 
 /// Runs the synthesis configured in `formation.synthesis`.
@@ -79,8 +81,16 @@ pub fn synthesize(
     let model = FormationModel::new(&formation.graph)?;
     let space = ParamSpace::new(n, initial.order(), spec.integral_action);
     let blocks = lmi::blocks(&model, &space, formulation);
-    let ccl_res = ccl::run_ccl(
-        &model, &space, &blocks, &spec, &initial, region0, backend, progress,
+    let ccl_res = crate::start::run_ccl_start(
+        &model,
+        &space,
+        &blocks,
+        &spec,
+        &initial,
+        region0,
+        ov.strict_start || spec.strict_start,
+        backend,
+        progress,
     )?;
     let mut controller = ccl_res.controller.clone();
     let mut region = ccl_res.region;

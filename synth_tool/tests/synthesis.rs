@@ -209,6 +209,7 @@ fn a_region_the_initial_controller_misses_is_reported_with_the_smallest_one() {
         "--out",
         d.join("g.yaml").to_str().unwrap(),
         "--quiet",
+        "--strict-start",
     ]);
     assert!(!out.status.success());
     let e = String::from_utf8_lossy(&out.stderr);
@@ -322,6 +323,8 @@ fn default_shaping_beats_the_paper_on_both_counts_with_a_certified_floor() {
     assert!(run["sigma"].as_f64().unwrap() <= -0.61);
     assert!(run["damping_floor"].as_f64().unwrap() >= 0.37);
     assert_eq!(run["certificate"]["certified"], true);
+    // the larger of the disc's floor and the sector's certified damping
+    assert!(run["certified_damping"].as_f64().unwrap() >= run["damping_floor"].as_f64().unwrap());
     assert_eq!(run["target_reached"], true);
     // extrapolated CCL steps are what make it fast; they are counted
     assert!(run["ccl_stats"]["extrapolated"].as_u64().unwrap() > 0);
@@ -353,6 +356,12 @@ fn refinement_reaches_three_times_the_papers_decay_with_damping_half_certified()
         "{}",
         run["certificate"]
     );
+    // the damping floor is certified too, by the conic sector (the disc certifies only 0.04):
+    // within two bisection steps of the measured worst damping, never above it
+    let cd = run["certified_damping"].as_f64().unwrap();
+    let wd = run["worst_damping"].as_f64().unwrap();
+    assert!(cd >= 0.498 && cd < wd, "certified {cd}, measured {wd}");
+    assert_eq!(run["certified_damping_by"], "sector");
     // independently of the synthesis: the written gains analyse to the same figures, and the
     // controller's own poles apart from the integrator are stable
     let v = synth_tool_json(&[
