@@ -8,13 +8,15 @@
 //! smallest region of the configured shaping family that holds its poles:
 //!
 //! * `rho` and `sigma` (and the path legs of `sigma`): `qc` of the initial region kept, the
-//!   smallest `rho = max |z - qc|` (plus `1e-4 max(|qc|, r)`); `sigma = qc + rho` may be
+//!   smallest `rho = max |z - qc|` plus a margin `delta = 1e-4 max(|qc|, r) + 0.3 |dominant|`
+//!   ([`START_LOOSEN`]: a start the poles almost touch stalls CCL); `sigma = qc + rho` may be
 //!   positive (an unstable formation), so that CCL first has to stabilise;
 //! * `r`: `qc`, `rho` kept and the smallest `r = max |z|` when the poles are inside
 //!   `D(qc, rho)`; otherwise `rho` too, as for `rho`;
 //! * `damping`: the disc of the initial decay `sigma` with the largest damping floor holding the
 //!   poles ("the region at the controller's damping"), when every pole has `Re z < sigma`;
-//!   otherwise `rho` at `qc`, as for `rho`.
+//!   otherwise `rho` at `qc`, as for `rho`. Its floor is then lowered by [`START_LOOSEN`] (a
+//!   wider disc of the same decay) when that disc still holds the poles.
 //!
 //! In every family `r` is enlarged to `max |z| (1 + 1e-3)` when a pole lies beyond it. A start
 //! region that differs from the initial one only in the tightened quantity is a member of the
@@ -116,6 +118,13 @@ fn tighten_name(t: Tighten) -> &'static str {
 /// of CCL is 1e-6 r; the Stein equations need the poles strictly inside).
 const START_MARGIN: f64 = 1e-5;
 
+/// The start region's margin beyond the poles, as a fraction of the dominant pole's real part
+/// (plus `1e-4 max(|qc|, r)`): the Stein matrices of a region that the poles almost touch are
+/// nearly singular and stall the first CCL steps (the same effect as in CCL's extrapolation).
+/// Measured on the directed ring of 4 (config/any_start/ring4.yaml): 40 SDPs to the target
+/// with no such margin, 20 with 0.1, 8 with 0.3.
+pub const START_LOOSEN: f64 = 0.3;
+
 fn holds(region: &Region, poles: &[C64]) -> bool {
     poles
         .iter()
@@ -145,7 +154,8 @@ pub fn family_start_region(
         maxmod * (1.0 + 1e-3)
     };
     let same_r = r_s == r0;
-    let delta = 1e-4 * qc0.abs().max(r_s);
+    let tiny = 1e-4 * qc0.abs().max(r_s);
+    let delta = tiny + START_LOOSEN * dom.abs();
     let at_qc = || {
         let rho = poles
             .iter()
@@ -161,9 +171,9 @@ pub fn family_start_region(
         Tighten::R => {
             let inside_disc = poles
                 .iter()
-                .all(|z| (z - C64::new(qc0, 0.0)).norm() < rho0 - delta);
+                .all(|z| (z - C64::new(qc0, 0.0)).norm() < rho0 - tiny);
             if inside_disc {
-                let r = (maxmod * (1.0 + 1e-3)).max(maxmod + delta);
+                let r = maxmod * (1.0 + 1e-3) + tiny;
                 checked(Region::new(r, qc0, rho0, "start", "region").ok(), true)
             } else {
                 checked(at_qc(), false)
@@ -185,7 +195,10 @@ pub fn family_start_region(
                         hi = mid;
                     }
                 }
-                checked(disc(lo), same_r)
+                // a looser disc of the family (smaller floor, same decay) when it still holds
+                // the poles: see START_LOOSEN
+                let loose = (1.0 - START_LOOSEN) * lo;
+                checked(disc(if ok(loose) { loose } else { lo }), same_r)
             } else {
                 checked(at_qc(), false)
             }
@@ -433,7 +446,8 @@ mod tests {
             let (g, member) = family_start_region(t, &region0(), &poles).unwrap();
             assert!(member, "r unchanged: a member of the family");
             assert_eq!((g.r(), g.qc()), (28.0, -30.0));
-            assert!(g.rho() > need && g.rho() < need + 0.01, "{g:?}");
+            // plus the margin 1e-4 * 30 + 0.3 * |dominant 0.5|
+            assert!((g.rho() - (need + 0.003 + 0.15)).abs() < 1e-9, "{g:?}");
             assert!(g.sigma() > 0.0, "unstable poles: sigma > 0");
             assert!(poles.iter().all(|z| g.contains(*z)));
         }
@@ -462,7 +476,7 @@ mod tests {
         let (g, member) = family_start_region(Tighten::Damping, &reg, &poles).unwrap();
         assert!(member, "{g:?}");
         assert!((g.sigma() - reg.sigma()).abs() < 1e-9, "decay kept: {g:?}");
-        assert!(g.disc_damping() < 0.2 && g.disc_damping() > 0.1, "{g:?}");
+        assert!(g.disc_damping() < 0.2 && g.disc_damping() > 0.05, "{g:?}");
         assert!(poles.iter().all(|z| g.contains(*z)));
         // an unstable pole: no disc of the damping family, the region at qc instead
         let (g, member) = family_start_region(Tighten::Damping, &reg, &unstable()).unwrap();

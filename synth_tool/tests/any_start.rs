@@ -98,14 +98,17 @@ fn an_unstable_start_on_a_ring_is_stabilised_then_shaped_and_certified() {
 #[test]
 fn an_unstable_controller_state_goes_through_the_pole_search() {
     // eig(F~) unstable (s^2 - s + 41.61): no region repairs it, the pole search stabilises
-    // first; the paper's default shaping then runs as configured
+    // first; the paper's rho shaping then runs as configured (to rho = 29.9 here, sigma -0.1)
     let (_, cfg) = config_variant(
         "any-start-search-cfg",
-        "paper_case.yaml",
-        &[(
-            "den: [1.0, 10.20, 41.61, 0.0]",
-            "den: [1.0, -1.0, 41.61, 0.0]",
-        )],
+        "paper_shaping_rho.yaml",
+        &[
+            (
+                "den: [1.0, 10.20, 41.61, 0.0]",
+                "den: [1.0, -1.0, 41.61, 0.0]",
+            ),
+            ("target: 29.38", "target: 29.9"),
+        ],
     );
     let cfg = cfg.to_str().unwrap();
     let init = synth_tool_json(&["analyze", "--config", cfg, "--json"]);
@@ -125,13 +128,15 @@ fn an_unstable_controller_state_goes_through_the_pole_search() {
         run["start"]
     );
     assert!(run["start"]["search_evaluations"].as_u64().unwrap() > 0);
+    assert_eq!(run["target_reached"], true, "{}", run["ccl_stop_reason"]);
+    assert!(run["sigma"].as_f64().unwrap() <= -0.1 + 1e-9);
     assert_eq!(
         run["certificate"]["certified"], true,
         "{}",
         run["certificate"]
     );
     let a = analyse(cfg, &d.join("g.yaml"));
-    assert!(a["dominant_pole_real"].as_f64().unwrap() < 0.0);
+    assert!(a["dominant_pole_real"].as_f64().unwrap() <= -0.1);
     assert!(a["controller_non_integrator_abscissa"].as_f64().unwrap() < 0.0);
     assert_eq!(a["regions"][0]["contains_all"], true);
 }
