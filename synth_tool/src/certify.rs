@@ -249,6 +249,39 @@ pub fn gains_certified_damping(
     certified_damping(&mats, &poles)
 }
 
+/// Markdown lines for the report's "Certificate" section (`report.rs` should append them after
+/// "certified: ..."): the damping certified by the conic sector, the measured worst damping, and
+/// which certificate gives the gains' `design.certified_damping` (`disc_floor`: the certified
+/// region's disc floor, when the design has one).
+pub fn markdown_section(cert: &Certificate, disc_floor: Option<f64>) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "- certified damping, conic sector LMI (Chilali and Gahinet 1996): {}\n",
+        cert.certified_damping
+            .map_or("none".to_string(), |z| format!(
+                "{z:.4} ({} certificate, smallest normalised eigenvalue {:.2e})",
+                cert.damping_method, cert.damping_min_eigenvalue
+            ))
+    ));
+    s.push_str(&format!(
+        "- measured worst damping (poles, not a certificate): {:.4}\n",
+        cert.measured_damping
+    ));
+    s.push_str(&format!(
+        "- gains' `design.certified_damping`: {}\n",
+        cert.best_damping(disc_floor)
+            .map_or("none".to_string(), |(z, by)| format!(
+                "{z:.4} (by the {})",
+                if by == "disc" {
+                    "region's disc"
+                } else {
+                    "conic sector"
+                }
+            ))
+    ));
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

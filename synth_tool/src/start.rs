@@ -14,9 +14,9 @@
 //! * `r`: `qc`, `rho` kept and the smallest `r = max |z|` when the poles are inside
 //!   `D(qc, rho)`; otherwise `rho` too, as for `rho`;
 //! * `damping`: the disc of the initial decay `sigma` with the largest damping floor holding the
-//!   poles ("the region at the controller's damping"), when every pole has `Re z < sigma`;
-//!   otherwise `rho` at `qc`, as for `rho`. Its floor is then lowered by [`START_LOOSEN`] (a
-//!   wider disc of the same decay) when that disc still holds the poles.
+//!   poles ("the region at the controller's damping"; its floor lowered by the fraction
+//!   [`START_LOOSEN`], a wider disc of the same decay, when that one still holds them), when
+//!   every pole has `Re z < sigma`; otherwise `rho` at `qc`, as for `rho`.
 //!
 //! In every family `r` is enlarged to `max |z| (1 + 1e-3)` when a pole lies beyond it. A start
 //! region that differs from the initial one only in the tightened quantity is a member of the
