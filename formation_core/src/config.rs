@@ -158,6 +158,10 @@ pub struct RawSynthesis {
     /// ((Phi, Gamma, K, H) at the design period, certified for the sampled loop that runs).
     #[serde(default = "continuous")]
     pub domain: String,
+    /// Refuse an initial controller that misses the initial region (default false: start
+    /// from the smallest region of the shaping family that holds it, synth_tool's any start).
+    #[serde(default)]
+    pub strict_start: bool,
 }
 
 fn continuous() -> String {
@@ -533,6 +537,8 @@ pub struct SynthesisSpec {
     pub robust: Robust,
     /// Continuous or discrete design.
     pub domain: Domain,
+    /// Refuse an initial controller outside the initial region (no any start).
+    pub strict_start: bool,
 }
 
 /// Graphs added to the synthesis set automatically (`synthesis.robust`).
@@ -1270,6 +1276,7 @@ fn synthesis(s: &RawSynthesis, source: &str, dt: f64) -> Result<SynthesisSpec> {
         graphs: Vec::new(),
         robust: Robust::None,
         domain,
+        strict_start: s.strict_start,
     })
 }
 

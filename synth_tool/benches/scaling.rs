@@ -176,6 +176,7 @@ fn main() {
                     graphs: Vec::new(),
                     robust: formation_core::config::Robust::None,
                     domain: formation_core::config::Domain::Continuous,
+                    strict_start: false,
                 };
                 let blocks = lmi::blocks(&model, &space, form);
                 let t = Instant::now();

@@ -71,6 +71,9 @@ pub struct AnalysisReport {
     /// Figures per graph and lag and the worst over the set, when the formation file has
     /// `synthesis.graphs`, `robust` or `actuator_lags` ([`crate::robust`]).
     pub set: Option<crate::robust::SetReport>,
+    /// Damping floor certified by the conic-sector LMI ([`crate::certify::certified_damping`];
+    /// None: not even stability certified) and the certificate's method.
+    pub certified_damping: Option<(f64, String)>,
 }
 
 /// Sampled-data check at a deployment rate.
@@ -174,6 +177,8 @@ pub fn analyze(
         fingerprint_matches: fingerprint.map(|f| f == formation.graph.fingerprint()),
         sampled,
         set,
+        certified_damping: crate::certify::gains_certified_damping(&model, c)
+            .map(|(z, v)| (z, v.method)),
     })
 }
 
@@ -305,6 +310,16 @@ pub fn render_text(r: &AnalysisReport) -> String {
         "worst damping: {:.4} (at {})",
         r.worst_damping,
         fmtc(&r.worst_damped_pole)
+    );
+    let _ = writeln!(
+        s,
+        "certified damping (conic sector LMI, re-checked by eigenvalues): {}",
+        r.certified_damping
+            .as_ref()
+            .map_or("none".to_string(), |(z, m)| format!(
+                "{z:.4} ({m} certificate; measured {:.4})",
+                r.worst_damping
+            ))
     );
     let _ = writeln!(s, "largest modulus: {:.4}", r.max_modulus);
     let _ = writeln!(

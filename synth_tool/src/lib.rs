@@ -18,6 +18,7 @@ pub mod refine;
 pub mod report;
 pub mod robust;
 pub mod sampled;
+pub mod start;
 pub mod synth;
 
 pub use error::{Result, SynthError};

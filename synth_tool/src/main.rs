@@ -69,6 +69,10 @@ enum Cmd {
         /// `controller_discrete:`.
         #[arg(long)]
         discrete: bool,
+        /// Refuse an initial controller that misses the initial region (default: start from
+        /// the smallest region of the shaping family it satisfies).
+        #[arg(long)]
+        strict_start: bool,
     },
     /// The paper's comparison with Zhang and Chen (2017) (section 7, Figs. 7 and 9): runs a
     /// scenario with the gains and with the observer-based baseline, in process.
@@ -110,6 +114,7 @@ fn synth_cmd(
     dt: Option<f64>,
     json: Option<&Path>,
     discrete: bool,
+    strict_start: bool,
 ) -> Result<()> {
     use formation_core::config::Formulation;
     let formation = load_formation(config)?;
@@ -141,9 +146,15 @@ fn synth_cmd(
         refine_min_damping: min_damping,
         refine,
         dt,
+        strict_start,
     };
     let mut backend = synth_tool::lmi::Clarabel::default();
     let mut progress = |it: &synth_tool::ccl::Iteration| {
+        if it.iteration == 0 && it.stage == "start" {
+            // the any-start region: one line, also with --quiet
+            eprintln!("synth_tool: {}", it.solver_notes.join("; "));
+            return;
+        }
         if !quiet {
             eprintln!(
                 "[{:>3}] {:<6} {:<8} r={:.3} qc={:.4} rho={:.4} sigma={:+.4}  dominant={:+.4} damping={:.4} |z|max={:.3} steps={} t={:.2}s{}",
@@ -370,6 +381,7 @@ fn run() -> Result<()> {
             dt,
             json,
             discrete,
+            strict_start,
         } => synth_cmd(
             &config,
             &out,
@@ -381,6 +393,7 @@ fn run() -> Result<()> {
             dt,
             json.as_deref(),
             discrete,
+            strict_start,
         ),
         Cmd::Analyze {
             config,

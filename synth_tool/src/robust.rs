@@ -606,6 +606,7 @@ pub fn fit_feedthrough(
     blocks: &[AffineBlock],
     space: &ParamSpace,
     region0: &formation_core::Region,
+    strict_start: bool,
 ) -> Result<(Controller, Option<String>)> {
     let Some(h) = max_feedthrough else {
         return Ok((initial.clone(), None));
@@ -622,6 +623,14 @@ pub fn fit_feedthrough(
             c,
             Some(format!(
                 "the initial controller's |H| = {h0:.4} exceeds synthesis.max_feedthrough = {h}: H scaled down to |H| = {h}, every pole of the set still in the initial region"
+            )),
+        ))
+    } else if !strict_start {
+        // any start (crate::start): the synthesis begins from the smallest region holding them
+        Ok((
+            c,
+            Some(format!(
+                "the initial controller's |H| = {h0:.4} exceeds synthesis.max_feedthrough = {h}: H scaled down to |H| = {h}; its poles leave the initial region, so the synthesis starts from the smallest region of the shaping family holding them"
             )),
         ))
     } else {

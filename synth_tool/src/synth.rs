@@ -55,6 +55,8 @@ pub struct Overrides {
     pub refine: bool,
     /// Sampled-data check rate.
     pub dt: Option<f64>,
+    /// Refuse an initial controller outside the initial region (`--strict-start`).
+    pub strict_start: bool,
 }
 
 /// Runs the synthesis configured in `formation.synthesis`.
@@ -87,10 +89,24 @@ pub fn synthesize(
     let space = ParamSpace::new(n, initial.order(), spec.integral_action);
     let set = crate::robust::BlockSet::from_formation(formation)?;
     let blocks = set.blocks(&space, formulation)?;
-    let (initial, feedthrough_note) =
-        crate::robust::fit_feedthrough(&initial, spec.max_feedthrough, &blocks, &space, &region0)?;
-    let ccl_res = ccl::run_ccl(
-        &model, &space, &blocks, &spec, &initial, region0, backend, progress,
+    let (initial, feedthrough_note) = crate::robust::fit_feedthrough(
+        &initial,
+        spec.max_feedthrough,
+        &blocks,
+        &space,
+        &region0,
+        ov.strict_start || spec.strict_start,
+    )?;
+    let ccl_res = crate::start::run_ccl_start(
+        &model,
+        &space,
+        &blocks,
+        &spec,
+        &initial,
+        region0,
+        ov.strict_start || spec.strict_start,
+        backend,
+        progress,
     )?;
     let mut controller = ccl_res.controller.clone();
     let mut region = ccl_res.region;
