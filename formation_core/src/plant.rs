@@ -8,6 +8,15 @@
 //!   step from `t_k` uses `f_i` iff `t_k >= start` (with a slack of `1e-9 dt`, so a switch time
 //!   on the sample grid is not missed by the rounding of `k dt`). A period that straddles a
 //!   switch time off the grid therefore runs without the disturbance; the next one has it.
+//! * Actuator lag ([`Plant::set_actuator_lag`], default none): a robot whose own velocity loop
+//!   responds in `tau` seconds applies an acceleration `a_i` that follows the command,
+//!   `a_i' = (u_i - a_i) / tau`, and `v_i' = a_i + f_i` (the disturbance is an outside force,
+//!   not lagged). Stepped exactly with `u_i`, `f_i` held, `E = e^{-dt/tau}`:
+//!   `a <- E a + (1 - E) u`, `v <- v + dt f + dt u + tau (1 - E) (a - u)`,
+//!   `p <- p + dt v + dt^2/2 (u + f) + tau (dt - tau (1 - E)) (a - u)` (the old `a`, `v` on the
+//!   right). With `tau = 0` the plant is the double integrator above, bit for bit. The lag
+//!   state starts at 0 (at rest). This is the plant of `closed_loop::modal_block_lag` and of
+//!   the sampled lag loop `sampled::loop_block`.
 //! * Sensors: for every graph edge of agent i (i measures j), `delta_ij = p_i - p_j` on the
 //!   first `dof` axes, plus optional Gaussian noise `N(0, stddev^2)` per component. The noise
 //!   is a pure function of `(seed, k, i, j, axis)` (a [`SplitMix64`] stream keyed by them, then
@@ -77,6 +86,21 @@ pub struct Plant {
     gamma: Vec<f64>,
     disturbance: Option<(f64, Vec<Vector3<f64>>)>,
     noise: Option<(f64, u64)>,
+    lag: Option<ActuatorLag>,
+}
+
+/// The exact one-period map of the lag state (module documentation), precomputed.
+#[derive(Debug, Clone, PartialEq)]
+struct ActuatorLag {
+    tau: f64,
+    /// `E = e^{-dt/tau}`
+    e: f64,
+    /// `tau (1 - E)`: the velocity's coefficient of `(a - u)`
+    cv: f64,
+    /// `tau (dt - tau (1 - E))`: the position's coefficient of `(a - u)`
+    cp: f64,
+    /// applied accelerations a_i (m/s^2)
+    a: Vec<Vector3<f64>>,
 }
 
 impl Plant {
@@ -150,7 +174,45 @@ impl Plant {
             gamma,
             disturbance,
             noise: scenario.sensor_noise,
+            lag: None,
         })
+    }
+
+    /// Gives every agent the first-order actuator lag `tau` (s, module documentation), its
+    /// applied accelerations starting at 0; `tau = 0` removes it (the ideal double integrator,
+    /// bit for bit). Refused (plant untouched) when `tau` is negative or not finite.
+    pub fn set_actuator_lag(&mut self, tau: f64) -> Result<()> {
+        if !(tau.is_finite() && tau >= 0.0) {
+            return Err(CoreError::numerical(
+                "plant actuator lag",
+                format!("must be finite and >= 0 s, got {tau}"),
+            ));
+        }
+        self.lag = if tau == 0.0 {
+            None
+        } else {
+            let x = self.dt / tau;
+            // 1 - E without cancellation
+            let one_minus_e = -(-x).exp_m1();
+            Some(ActuatorLag {
+                tau,
+                e: (-x).exp(),
+                cv: tau * one_minus_e,
+                cp: tau * (self.dt - tau * one_minus_e),
+                a: vec![Vector3::zeros(); self.p.len()],
+            })
+        };
+        Ok(())
+    }
+
+    /// The actuator lag tau (s; 0 without).
+    pub fn actuator_lag(&self) -> f64 {
+        self.lag.as_ref().map_or(0.0, |l| l.tau)
+    }
+
+    /// The applied accelerations a_i of the lag state (m/s^2), when the plant has a lag.
+    pub fn applied_accelerations(&self) -> Option<&[Vector3<f64>]> {
+        self.lag.as_ref().map(|l| l.a.as_slice())
     }
 
     /// Number of agents N.
@@ -252,6 +314,23 @@ impl Plant {
             ));
         }
         let dof = self.dof;
+        if self.lag.is_some() {
+            let dt = self.dt;
+            let fs: Vec<Vector3<f64>> = (0..u.len()).map(|i| self.disturbance(i)).collect();
+            let lag = self.lag.as_mut().expect("checked");
+            for (i, (ui, f)) in u.iter().zip(fs).enumerate() {
+                let (p, v, a) = (&mut self.p[i], &mut self.v[i], &mut lag.a[i]);
+                for c in 0..dof {
+                    let w = ui[c] + f[c];
+                    let gap = a[c] - ui[c];
+                    p[c] += dt * v[c] + 0.5 * dt * dt * w + lag.cp * gap;
+                    v[c] += dt * w + lag.cv * gap;
+                    a[c] = lag.e * a[c] + (1.0 - lag.e) * ui[c];
+                }
+            }
+            self.k += 1;
+            return Ok(());
+        }
         for (i, ui) in u.iter().enumerate() {
             let a = ui + self.disturbance(i);
             let (p, v) = (&mut self.p[i], &mut self.v[i]);
@@ -338,6 +417,79 @@ mod tests {
         assert!(vel[0].abs() < 1e-12 && vel[1] == 0.0, "{vel:?}");
         // stopping distance v^2 / (2 max) = 0.5625 m, plus at most one period's travel
         assert!(p[0] > 0.5 && p[0] < 0.5625 + 1.5 * dt, "{p:?}");
+    }
+
+    fn paper() -> Formation {
+        let dir = env!("CARGO_MANIFEST_DIR");
+        let f = std::fs::read_to_string(format!("{dir}/../config/paper_case.yaml")).unwrap();
+        Formation::from_yaml_str(&f, "paper_case.yaml").unwrap()
+    }
+
+    /// The lag plant's one-step map is the exponential of the augmented system
+    /// `(p, v, a, u, f)' = [[0, 1, 0, 0, 0], [0, 0, 1, 0, 1], [0, 0, -1/tau, 1/tau, 0], 0, 0]`
+    /// over dt, per axis, with the disturbance switched on (sim2) and a nonzero lag state.
+    #[test]
+    fn lag_step_is_the_exponential_of_the_augmented_system() {
+        use nalgebra::{DMatrix, DVector};
+        let f = paper();
+        let mut sc = f.scenario("sim2").unwrap().clone();
+        if let Some((start, _)) = &mut sc.disturbances {
+            *start = 0.0;
+        }
+        let dt = 0.01;
+        let tau = 0.05;
+        let mut plant = Plant::new(&f, &sc, dt).unwrap();
+        plant.set_actuator_lag(tau).unwrap();
+        assert_eq!(plant.actuator_lag(), tau);
+        let mut m = DMatrix::zeros(5, 5);
+        m[(0, 1)] = 1.0;
+        m[(1, 2)] = 1.0;
+        m[(1, 4)] = 1.0;
+        m[(2, 2)] = -1.0 / tau;
+        m[(2, 3)] = 1.0 / tau;
+        let e = (m * dt).exp();
+        let n = plant.agents();
+        for k in 0..5 {
+            let u: Vec<Vector3<f64>> = (0..n)
+                .map(|i| Vector3::new(1.0 + i as f64 - k as f64, 0.5 * k as f64 - 2.0, 0.0))
+                .collect();
+            let before = plant.clone();
+            plant.step(&u).unwrap();
+            for i in 0..n {
+                let fi = before.disturbance(i);
+                assert!(fi.norm() > 0.0);
+                for a in 0..2 {
+                    let x = DVector::from_vec(vec![
+                        before.p[i][a],
+                        before.v[i][a],
+                        before.applied_accelerations().unwrap()[i][a],
+                        u[i][a],
+                        fi[a],
+                    ]);
+                    let y = &e * x;
+                    let got = [
+                        plant.p[i][a],
+                        plant.v[i][a],
+                        plant.applied_accelerations().unwrap()[i][a],
+                    ];
+                    for r in 0..3 {
+                        assert!(
+                            (got[r] - y[r]).abs() < 1e-12 * (1.0 + y[r].abs()),
+                            "step {k} agent {i} axis {a} state {r}: {} vs {}",
+                            got[r],
+                            y[r]
+                        );
+                    }
+                }
+            }
+        }
+        // a zero lag is the double integrator, bit for bit; a negative one is refused
+        let mut a = Plant::new(&f, &sc, dt).unwrap();
+        let b = a.clone();
+        a.set_actuator_lag(0.0).unwrap();
+        assert_eq!(a, b);
+        assert!(a.set_actuator_lag(-1.0).is_err());
+        assert!(a.set_actuator_lag(f64::NAN).is_err());
     }
 
     #[test]

@@ -101,6 +101,10 @@ pub struct SimOptions {
     /// d: the plant applies at step k the commands computed at step k - d (zero for k < d),
     /// as `plant_sim --command-delay-steps d` does; the records' `u` are the applied ones.
     pub command_delay_steps: usize,
+    /// tau (s): every agent's applied acceleration follows its command through the first-order
+    /// lag `a' = (u - a) / tau` ([`Plant::set_actuator_lag`]), as `plant_sim --actuator-lag tau`
+    /// does; 0 is the ideal double integrator. The records' `u` stay the commands.
+    pub actuator_lag: f64,
 }
 
 /// [`simulate`] with the events of `options`.
@@ -120,6 +124,7 @@ pub fn simulate_with(
     let n = formation.agents();
     let dof = formation.dof;
     let mut plant = Plant::new(formation, scenario, dt)?;
+    plant.set_actuator_lag(options.actuator_lag)?;
     let mut pilot = Pilot::new(&scenario.pilot, dof, dt)?;
     let mut agents = (0..n)
         .map(|i| Agent::from_formation(formation, i, controller, dt))

@@ -82,6 +82,8 @@ formation_ros::typed_settings! {
         brake_accel: f64 = "2",
         /// apply each command this many steps late (both modes)
         command_delay_steps: i64 = "0",
+        /// first-order actuator lag tau, s: each agent's applied acceleration follows its command, a' = (u - a)/tau (0: the ideal double integrator)
+        actuator_lag: f64 = "0",
         /// lockstep: give up when a step's inputs are not all in after this long, s
         step_timeout: f64 = "10",
         /// lockstep: the same for the first step (discovery of every node); real time: the warm-up, s
@@ -692,7 +694,12 @@ async fn run() -> Result<()> {
     let cfg = validate(&s, &resolved, &scenario, dt, n)?;
     let steps = cfg.steps;
     let realtime = s.realtime;
-    let plant = Plant::new(&formation, &scenario, dt)?;
+    let mut plant = Plant::new(&formation, &scenario, dt)?;
+    plant.set_actuator_lag(s.actuator_lag).map_err(|e| {
+        Error::config(format!(
+            "actuator_lag: {e} (the first-order lag of every agent's acceleration, s)"
+        ))
+    })?;
     let edges = formation.graph.edges();
     let silence = match cfg.silence {
         Some((i, j, at, length)) => {
@@ -820,13 +827,14 @@ async fn run() -> Result<()> {
         rn.spawn_parameter_services()?;
     }
     log.info(&format!(
-        "scenario `{}` of {}: {n} agents, dof {dof}, dt {dt} s, {steps} steps ({} s), {} mode, command_timeout {} s, command delay {} steps; {}",
+        "scenario `{}` of {}: {n} agents, dof {dof}, dt {dt} s, {steps} steps ({} s), {} mode, command_timeout {} s, command delay {} steps, actuator lag {} s; {}",
         scenario.name,
         formation.source,
         cfg.duration,
         if realtime { "real-time" } else { "lockstep" },
         cfg.rules.command_timeout,
         cfg.rules.command_delay_steps,
+        plant.actuator_lag(),
         resolved.summary()
     ));
     if let Some((e, steps)) = &silence {

@@ -12,6 +12,7 @@ pub mod certify;
 pub mod compare;
 pub mod error;
 pub mod lmi;
+pub mod margins;
 pub mod output;
 pub mod refine;
 pub mod report;

@@ -33,6 +33,15 @@ enum Cmd {
         /// Also check the sampled-data closed loop at this sample time (s).
         #[arg(long)]
         dt: Option<f64>,
+        /// Margins of the sampled loops: whole periods and fraction of a period of command delay.
+        #[arg(long)]
+        delay_margin: bool,
+        /// Largest actuator lag a' = (u - a)/tau keeping every loop stable (continuous, sampled).
+        #[arg(long)]
+        lag_margin: bool,
+        /// Figures at this actuator lag, s (repeatable).
+        #[arg(long = "lag", value_name = "TAU")]
+        lags: Vec<f64>,
     },
     /// CCL pole-region synthesis configured by the formation file's `synthesis:` section.
     Synth {
@@ -258,6 +267,9 @@ fn run() -> Result<()> {
             gains,
             json,
             dt,
+            delay_margin,
+            lag_margin,
+            lags,
         } => {
             let formation = load_formation(&config)?;
             let mut regions: Vec<(String, Region)> = Vec::new();
@@ -296,10 +308,21 @@ fn run() -> Result<()> {
                 fingerprint.as_deref(),
                 dt,
             )?;
+            let margin_opts = synth_tool::margins::MarginOptions {
+                delay_margin,
+                lag_margin,
+                lags,
+                dt,
+            };
+            let margins =
+                synth_tool::margins::margins(&formation, Some(&controller), None, &margin_opts)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                let mut v = serde_json::to_value(&report)?;
+                v["margins"] = serde_json::to_value(&margins)?;
+                println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
                 print!("{}", synth_tool::analysis::render_text(&report));
+                print!("{}", synth_tool::margins::render_text(&margins));
             }
             if report.fingerprint_matches == Some(false) {
                 eprintln!("synth_tool: warning: the gains were designed for another graph (fingerprint differs)");
