@@ -314,10 +314,9 @@ impl Plant {
             ));
         }
         let dof = self.dof;
-        if self.lag.is_some() {
+        let fs: Vec<Vector3<f64>> = (0..u.len()).map(|i| self.disturbance(i)).collect();
+        if let Some(lag) = &mut self.lag {
             let dt = self.dt;
-            let fs: Vec<Vector3<f64>> = (0..u.len()).map(|i| self.disturbance(i)).collect();
-            let lag = self.lag.as_mut().expect("checked");
             for (i, (ui, f)) in u.iter().zip(fs).enumerate() {
                 let (p, v, a) = (&mut self.p[i], &mut self.v[i], &mut lag.a[i]);
                 for c in 0..dof {
@@ -331,8 +330,8 @@ impl Plant {
             self.k += 1;
             return Ok(());
         }
-        for (i, ui) in u.iter().enumerate() {
-            let a = ui + self.disturbance(i);
+        for (i, (ui, fi)) in u.iter().zip(fs).enumerate() {
+            let a = ui + fi;
             let (p, v) = (&mut self.p[i], &mut self.v[i]);
             lti::plant_step(
                 &mut p.as_mut_slice()[..dof],
@@ -455,7 +454,7 @@ mod tests {
                 .collect();
             let before = plant.clone();
             plant.step(&u).unwrap();
-            for i in 0..n {
+            for (i, ui) in u.iter().enumerate() {
                 let fi = before.disturbance(i);
                 assert!(fi.norm() > 0.0);
                 for a in 0..2 {
@@ -463,7 +462,7 @@ mod tests {
                         before.p[i][a],
                         before.v[i][a],
                         before.applied_accelerations().unwrap()[i][a],
-                        u[i][a],
+                        ui[a],
                         fi[a],
                     ]);
                     let y = &e * x;

@@ -610,7 +610,12 @@ pub fn render_text(r: &MarginsReport) -> String {
             if let Some(c) = &lf.continuous {
                 let _ = writeln!(s, "    lag {} s, continuous: {}", lf.tau, fig(c, false));
             }
-            let _ = writeln!(s, "    lag {} s, sampled:    {}", lf.tau, fig(&lf.sampled, true));
+            let _ = writeln!(
+                s,
+                "    lag {} s, sampled:    {}",
+                lf.tau,
+                fig(&lf.sampled, true)
+            );
         }
     }
     s
@@ -685,13 +690,22 @@ mod tests {
         let c = fine.continuous.clone().unwrap();
         let cont = figures_s(&fine.poles_s(&c, 0.1).unwrap());
         let samp = fine.at_lag(0.1).unwrap().sampled;
-        assert!((cont.dominant - samp.dominant).abs() < 1e-3, "{cont:?} {samp:?}");
+        assert!(
+            (cont.dominant - samp.dominant).abs() < 1e-3,
+            "{cont:?} {samp:?}"
+        );
         let l = &loops(&f, Some(&g.controller), None, None).unwrap()[0];
         let m = l.lag_margin_continuous().unwrap().unwrap();
         let tau = m.value.unwrap();
         assert!(m.bounded && tau > 0.1, "{m:?}");
         assert!(l.at_lag(tau).unwrap().continuous.unwrap().stable);
-        assert!(!l.at_lag(tau + 2.0 * m.resolution).unwrap().continuous.unwrap().stable);
+        assert!(
+            !l.at_lag(tau + 2.0 * m.resolution)
+                .unwrap()
+                .continuous
+                .unwrap()
+                .stable
+        );
     }
 
     /// A discrete controller gives the same sampled figures as the continuous one it came from.
@@ -711,6 +725,15 @@ mod tests {
         assert_eq!(a.loops[0].delay, b.loops[0].delay);
         assert_eq!(a.loops[0].lags[0].sampled, b.loops[0].lags[0].sampled);
         assert!(b.loops[0].continuous.is_none());
-        assert!(margins(&f, None, Some(&d), &MarginOptions { dt: Some(0.02), ..opts }).is_err());
+        assert!(margins(
+            &f,
+            None,
+            Some(&d),
+            &MarginOptions {
+                dt: Some(0.02),
+                ..opts
+            }
+        )
+        .is_err());
     }
 }

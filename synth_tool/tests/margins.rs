@@ -8,20 +8,26 @@ use common::{root, synth_tool, synth_tool_json, tempdir};
 use formation_core::sim::{simulate_with, SimOptions};
 use formation_core::{Formation, Gains};
 
-/// The decay rate of a run's formation error: least-squares slope of ln(peak error per 1 s
-/// window) over `[from, to)` s.
+/// The decay rate of a run's formation errors: least-squares slope of ln(rms error over 4 s
+/// windows) over `[from, to)` s (windows longer than the dominant oscillation's period).
 fn fitted_decay(r: &formation_core::sim::SimResult, from: f64, to: f64) -> f64 {
     let mut pts = Vec::new();
     let mut t0 = from;
-    while t0 + 1.0 <= to + 1e-9 {
-        let peak = r
+    while t0 + 4.0 <= to + 1e-9 {
+        let sq: Vec<f64> = r
             .records
             .iter()
-            .filter(|x| x.t >= t0 && x.t < t0 + 1.0)
-            .map(formation_core::sim::max_error)
-            .fold(0.0, f64::max);
-        pts.push((t0 + 0.5, peak.ln()));
-        t0 += 1.0;
+            .filter(|x| x.t >= t0 && x.t < t0 + 4.0)
+            .map(|x| {
+                x.formation_errors
+                    .iter()
+                    .map(|e| e.norm_squared())
+                    .sum::<f64>()
+            })
+            .collect();
+        let rms = (sq.iter().sum::<f64>() / sq.len() as f64).sqrt();
+        pts.push((t0 + 2.0, rms.ln()));
+        t0 += 4.0;
     }
     let n = pts.len() as f64;
     let (mx, my) = (
@@ -57,7 +63,10 @@ fn papers_gains_lag_figures_agree_with_the_issue() {
     assert!((dom - (-0.33)).abs() < 0.005, "{dom}");
     assert!((damp - 0.088).abs() < 0.0005, "{damp}");
     let margin = loops[0]["lag_margin_continuous"]["value"].as_f64().unwrap();
-    assert!(margin > 0.1, "stable at 0.1 s, so the margin is beyond: {margin}");
+    assert!(
+        margin > 0.1,
+        "stable at 0.1 s, so the margin is beyond: {margin}"
+    );
     assert!(
         loops
             .iter()
@@ -66,8 +75,50 @@ fn papers_gains_lag_figures_agree_with_the_issue() {
     );
 }
 
+/// sim1 run in process with `gains` and the actuator lag `tau`, 45 s.
+fn run_sim1(f: &Formation, gains: &Gains, tau: f64) -> formation_core::sim::SimResult {
+    let mut sc = f.scenario("sim1").unwrap().clone();
+    sc.duration = 45.0;
+    simulate_with(
+        f,
+        &gains.controller,
+        &sc,
+        f.sample_time,
+        &SimOptions {
+            actuator_lag: tau,
+            ..SimOptions::default()
+        },
+    )
+    .unwrap()
+}
+
+/// The sampled dominant ln(z)/dt at lag 0 and at `tau` from `analyze --lag tau --json`.
+fn predicted(gains: &str, tau: f64) -> (f64, f64) {
+    let v = synth_tool_json(&[
+        "analyze",
+        "--config",
+        "config/paper_case.yaml",
+        "--gains",
+        gains,
+        "--lag",
+        &tau.to_string(),
+        "--json",
+    ]);
+    let formation = &v["margins"]["loops"][0];
+    (
+        formation["sampled"]["dominant"].as_f64().unwrap(),
+        formation["lags"][0]["sampled"]["dominant"]
+            .as_f64()
+            .unwrap(),
+    )
+}
+
 /// The in-process simulation with an actuator lag decays as the sampled lag loop's dominant
-/// pole says (default synthesis, tau = 0.05 s, sim1), and slower than without the lag.
+/// pole says, and slower than without the lag: the rms formation error of sim1 over 4 s
+/// windows from 20 to 44 s (after the faster modes, before the rounding floor of metre-scale
+/// positions), within 3 % of the dominant ln(z)/dt. Default synthesis at tau = 0.05 s (the lag
+/// moves its dominant pole little) and the paper's gains (43) at tau = 0.1 s (from -0.59 to
+/// -0.34).
 #[test]
 fn simulation_with_lag_decays_at_the_sampled_lag_pole() {
     let dir = tempdir("margins-lag-sim");
@@ -85,48 +136,29 @@ fn simulation_with_lag_decays_at_the_sampled_lag_pole() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v = synth_tool_json(&[
-        "analyze",
-        "--config",
-        "config/paper_case.yaml",
-        "--gains",
-        g.to_str().unwrap(),
-        "--lag",
-        "0.05",
-        "--json",
-    ]);
-    let formation = &v["margins"]["loops"][0];
-    let predicted = formation["lags"][0]["sampled"]["dominant"].as_f64().unwrap();
-    let predicted0 = formation["sampled"]["dominant"].as_f64().unwrap();
     let f = Formation::from_yaml_str(
         &std::fs::read_to_string(root().join("config/paper_case.yaml")).unwrap(),
         "paper_case.yaml",
     )
     .unwrap();
-    let gains = Gains::from_yaml_str(&std::fs::read_to_string(&g).unwrap(), "g.yaml").unwrap();
-    let mut sc = f.scenario("sim1").unwrap().clone();
-    sc.duration = 30.0;
-    let run = |tau: f64| {
-        simulate_with(
-            &f,
-            &gains.controller,
-            &sc,
-            f.sample_time,
-            &SimOptions {
-                actuator_lag: tau,
-                ..SimOptions::default()
-            },
-        )
-        .unwrap()
-    };
-    let (lag, ideal) = (run(0.05), run(0.0));
-    let (fit, fit0) = (fitted_decay(&lag, 10.0, 30.0), fitted_decay(&ideal, 10.0, 30.0));
-    println!(
-        "tau = 0.05 s: fitted decay {fit:.4} 1/s, sampled dominant {predicted:.4}; tau = 0: fitted {fit0:.4}, sampled dominant {predicted0:.4}"
-    );
-    assert!((fit - predicted).abs() < 0.05 * predicted.abs(), "{fit} vs {predicted}");
-    assert!((fit0 - predicted0).abs() < 0.05 * predicted0.abs(), "{fit0} vs {predicted0}");
-    assert!(fit > fit0, "the lag slows the decay: {fit} vs {fit0}");
+    for (path, tau) in [
+        (g.to_str().unwrap().to_string(), 0.05),
+        ("config/gains_paper.yaml".to_string(), 0.1),
+    ] {
+        let gains =
+            Gains::from_yaml_str(&std::fs::read_to_string(root().join(&path)).unwrap(), &path)
+                .unwrap();
+        let (p0, p) = predicted(&path, tau);
+        let fit = fitted_decay(&run_sim1(&f, &gains, tau), 20.0, 44.0);
+        let fit0 = fitted_decay(&run_sim1(&f, &gains, 0.0), 20.0, 44.0);
+        println!(
+            "{path}: tau = {tau} s: fitted decay {fit:.4} 1/s, sampled dominant {p:.4}; tau = 0: fitted {fit0:.4}, sampled dominant {p0:.4}"
+        );
+        assert!((fit - p).abs() < 0.03 * p.abs(), "{fit} vs {p}");
+        assert!((fit0 - p0).abs() < 0.03 * p0.abs(), "{fit0} vs {p0}");
+        assert!(p > p0, "the lag moves the dominant pole right: {p} vs {p0}");
+        assert!(fit > fit0, "and the run settles slower: {fit} vs {fit0}");
+    }
 }
 
 /// Bad input: a negative lag is refused with a clear message and a non-zero exit.

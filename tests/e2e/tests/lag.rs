@@ -57,6 +57,9 @@ fn lockstep_with_actuator_lag_equals_the_simulation_bit_for_bit() {
     assert_eq!(diff, 0.0, "not bit-identical: {diff}");
     assert!(effect > 1e-3, "the lag changes the run: {effect}");
     let log = std::fs::read_to_string(r.dir.join("logs/plant_sim.log")).unwrap_or_default();
-    assert!(log.contains("actuator lag 0.05 s"), "plant_sim logs its lag");
+    assert!(
+        log.contains("actuator lag 0.05 s"),
+        "plant_sim logs its lag"
+    );
     eprintln!("e2e test actuator lag: {:.1} s", t.elapsed().as_secs_f64());
 }
