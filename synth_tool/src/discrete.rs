@@ -975,7 +975,28 @@ pub fn synthesize_discrete(
     let n = lmi::design_dof(spec.design, formation.dof);
     let model = FormationModel::new(&formation.graph)?;
     let space = ParamSpace::new(n, initial.order(), spec.integral_action);
-    let smodes = modes(&model, &opts.lags);
+    // the set of plants of `synthesis.actuator_lags`, `graphs` and `robust` (crate::robust),
+    // each distinct (lambda, lag) once; with none of those keys, the formation's modes at the
+    // lags of `opts` (default the ideal plant)
+    let set = crate::robust::BlockSet::from_formation(formation)?;
+    let lags = if set.is_plain() {
+        opts.lags.clone()
+    } else {
+        set.lags.clone()
+    };
+    let smodes: Vec<SampledMode> = if set.is_plain() {
+        modes(&model, &lags)
+    } else {
+        set.specs
+            .iter()
+            .map(|b| SampledMode {
+                lambda: b.lambda,
+                multiplicity: b.multiplicity,
+                lag: b.lag,
+                label: b.label(&set),
+            })
+            .collect()
+    };
     let blocks = sampled_blocks(&smodes, &space, dt)?;
     let mut notes = Vec::new();
     let max_it = spec
@@ -1074,7 +1095,7 @@ pub fn synthesize_discrete(
         refine: rr,
         min_damping: zeta,
         r: region0.r(),
-        lags: opts.lags.clone(),
+        lags,
         notes,
         seconds: t0.elapsed().as_secs_f64(),
     })

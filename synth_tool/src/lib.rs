@@ -13,6 +13,7 @@ pub mod compare;
 pub mod discrete;
 pub mod error;
 pub mod lmi;
+pub mod margins;
 pub mod output;
 pub mod refine;
 pub mod report;

@@ -33,6 +33,15 @@ enum Cmd {
         /// Also check the sampled-data closed loop at this sample time (s).
         #[arg(long)]
         dt: Option<f64>,
+        /// Margins of the sampled loops: whole periods and fraction of a period of command delay.
+        #[arg(long)]
+        delay_margin: bool,
+        /// Largest actuator lag a' = (u - a)/tau keeping every loop stable (continuous, sampled).
+        #[arg(long)]
+        lag_margin: bool,
+        /// Figures at this actuator lag, s (repeatable).
+        #[arg(long = "lag", value_name = "TAU")]
+        lags: Vec<f64>,
     },
     /// CCL pole-region synthesis configured by the formation file's `synthesis:` section.
     Synth {
@@ -213,6 +222,7 @@ fn analyze_discrete_cmd(
     gains: &Gains,
     d: &formation_core::DiscreteController,
     json: bool,
+    margin_opts: &synth_tool::margins::MarginOptions,
 ) -> Result<()> {
     let region = gains
         .meta
@@ -221,10 +231,15 @@ fn analyze_discrete_cmd(
         .map(synth_tool::discrete::ZRegion::from_raw)
         .transpose()?;
     let a = synth_tool::discrete::analyze_discrete(formation, d, region.as_ref())?;
+    // delay and lag margins and the steering loop, of the discrete controller as it runs
+    let margins = synth_tool::margins::margins(formation, None, Some(d), margin_opts)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&a)?);
+        let mut v = serde_json::to_value(&a)?;
+        v["margins"] = serde_json::to_value(&margins)?;
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         print!("{}", synth_tool::discrete::analysis_text(&a));
+        print!("{}", synth_tool::margins::render_text(&margins));
     }
     if let Err(e) = gains.discrete_at(formation) {
         eprintln!("synth_tool: warning: {e}");
@@ -400,15 +415,24 @@ fn run() -> Result<()> {
             gains,
             json,
             dt,
+            delay_margin,
+            lag_margin,
+            lags,
         } => {
             let formation = load_formation(&config)?;
+            let margin_opts = synth_tool::margins::MarginOptions {
+                delay_margin,
+                lag_margin,
+                lags,
+                dt,
+            };
             let mut regions: Vec<(String, Region)> = Vec::new();
             let (controller, fingerprint) = match &gains {
                 Some(g) => {
                     let gains = Gains::from_yaml_str(&read(g)?, &g.display().to_string())?;
                     gains.check_dimensions(&formation)?;
                     if let formation_core::ControlLaw::Discrete(d) = &gains.law {
-                        return analyze_discrete_cmd(&formation, &gains, d, json);
+                        return analyze_discrete_cmd(&formation, &gains, d, json, &margin_opts);
                     }
                     if let Some(r) = gains.meta.region {
                         regions.push((
@@ -441,10 +465,15 @@ fn run() -> Result<()> {
                 fingerprint.as_deref(),
                 dt,
             )?;
+            let margins =
+                synth_tool::margins::margins(&formation, Some(&controller), None, &margin_opts)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                let mut v = serde_json::to_value(&report)?;
+                v["margins"] = serde_json::to_value(&margins)?;
+                println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
                 print!("{}", synth_tool::analysis::render_text(&report));
+                print!("{}", synth_tool::margins::render_text(&margins));
             }
             if report.fingerprint_matches == Some(false) {
                 eprintln!("synth_tool: warning: the gains were designed for another graph (fingerprint differs)");

@@ -179,7 +179,11 @@ pub(super) fn render_markdown(
         yes_no(cert.poles_inside)
     );
     wl!(s, "- **certified: {}**", yes_no(cert.certified));
+    s.push_str(&crate::certify::markdown_section(cert, out.damping_floor));
     wl!(s);
+    if let Some(start) = &out.ccl.start {
+        s.push_str(&crate::start::markdown_section(start));
+    }
 
     // sampled-data check
     wl!(s, "## Sampled-data check");
