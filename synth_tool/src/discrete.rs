@@ -673,7 +673,7 @@ pub struct DiscreteRefine {
 }
 
 /// Per-constraint normalised violations for decay target `d`, on `s = ln(z)/dt` of every
-/// sampled pole: `Re s <= -d`, `damping >= zeta + 1e-3`, `|s| <= 0.999 r`, and
+/// sampled pole: `Re s <= -d`, `damping >= zeta + 5e-4`, `|s| <= 0.999 r`, and
 /// `ln|eig(Phi~)|/dt <= -0.05`. All negative: every constraint holds with margin.
 #[allow(clippy::too_many_arguments)]
 fn violations(
@@ -691,7 +691,7 @@ fn violations(
             let s = z.ln() / dt;
             let m = s.norm();
             v.push((s.re + d) / d);
-            v.push(zeta + 1e-3 - if m > 0.0 { -s.re / m } else { 0.0 });
+            v.push(zeta + 5e-4 - if m > 0.0 { -s.re / m } else { 0.0 });
             v.push((m - BANDWIDTH_FRACTION * r) / r);
         }
     }
@@ -824,7 +824,7 @@ pub fn refine_discrete(
             }
         }
         if let (Some(lo), Some(hi)) = (accepted_d, fail_hi) {
-            if (hi - lo) / lo < 2e-3 {
+            if (hi - lo) / lo < 5e-4 {
                 break;
             }
         }
