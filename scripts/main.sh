@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job on the paper's case: analysis of the paper's own controllers, CCL synthesis of
-# new gains with its report, and the refinement beyond the paper. Outputs in ${OUT:-out}/.
+# new gains with its report, the refinement beyond the paper, its margins, the discrete design
+# at 100 Hz and the single-edge-loss robust design. Outputs in ${OUT:-out}/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -25,7 +26,19 @@ echo "== CCL + refinement (damping >= 0.5, r = 28 kept)"
 $tool synth --config config/paper_case.yaml --out "$out/gains_refined.yaml" --refine --min-damping 0.5 \
   --report "$out/refined" --json "$out/refined/run.json" --quiet
 echo
-echo "gains: $out/gains_synth.yaml, $out/gains_refined.yaml; reports: $out/synthesis/report.md, $out/refined/report.md"
+echo "== the refined gains' margins: command delay, actuator lag (measured, not certified)"
+$tool analyze --config config/paper_case.yaml --gains "$out/gains_refined.yaml" --delay-margin \
+  --lag-margin --lag 0.05 | sed -n '/^margins/,$p'
+echo
+echo "== discrete design at the deployment rate (100 Hz): the sampled loop the agents run, certified"
+mkdir -p "$out/discrete"
+$tool synth --config config/paper_case.yaml --out "$out/gains_discrete.yaml" --discrete --dt 0.01 \
+  --report "$out/discrete" --quiet
+echo
+echo "== one controller for the paper's graph with any one sensing edge lost (single_edge_loss)"
+$tool synth --config config/paper_robust.yaml --out "$out/gains_robust.yaml" --quiet
+echo
+echo "gains: $out/gains_synth.yaml, $out/gains_refined.yaml, $out/gains_discrete.yaml, $out/gains_robust.yaml; reports: $out/synthesis/report.md, $out/refined/report.md"
 echo
 echo "== the paper's Simulation 2 over DDS with the synthesised gains (plant_sim, pilot, 4 agents)"
 cargo build --release -q -p agent_node -p pilot_node -p plant_sim
