@@ -73,7 +73,7 @@ pub struct AnalysisReport {
     pub set: Option<crate::robust::SetReport>,
     /// Damping floor certified by the conic-sector LMI ([`crate::certify::certified_damping`];
     /// None: not even stability certified) and the certificate's method.
-    pub certified_damping: Option<(f64, String)>,
+    pub certified_damping: Option<(f64, crate::status::DampingMethod)>,
 }
 
 /// Sampled-data check at a deployment rate.

@@ -19,14 +19,15 @@ use serde::Serialize;
 
 use crate::error::{Result, SynthError};
 use crate::lmi::{AffineBlock, FeedthroughBound, Lyapunov, ParamSpace, SdpBackend};
+use crate::status::{Stage, StopReason};
 
 /// One accepted (or rejected) shaping iteration, for reports and plots.
 #[derive(Debug, Clone, Serialize)]
 pub struct Iteration {
     /// Outer iteration index (1-based).
     pub iteration: usize,
-    /// `ccl` or `refine`.
-    pub stage: String,
+    /// `initial`, `start`, `ccl`, `refine` or `refine_z`.
+    pub stage: Stage,
     /// Target region `[r, qc, rho]`.
     pub region: [f64; 3],
     /// Accepted?
@@ -86,7 +87,7 @@ pub struct CclResult {
     /// Counters.
     pub stats: Stats,
     /// Why the loop stopped.
-    pub stop_reason: String,
+    pub stop_reason: StopReason,
     /// Whether the requested target was reached.
     pub target_reached: bool,
     /// How the run started when the initial controller missed the initial region (any start,
@@ -409,7 +410,7 @@ impl<'a> State<'a> {
         let pa0 = PoleAnalysis::new(poles.clone(), &c0)?;
         let history = vec![Iteration {
             iteration: 0,
-            stage: "initial".into(),
+            stage: Stage::Initial,
             region: [region0.r(), region0.qc(), region0.rho()],
             accepted: true,
             ccl_steps: 0,
@@ -455,10 +456,10 @@ impl<'a> State<'a> {
         &mut self,
         leg: &Leg,
         spec: &SynthesisSpec,
-        stage: &str,
+        stage: Stage,
         backend: &mut dyn SdpBackend,
         progress: Progress<'_>,
-    ) -> Result<(String, bool)> {
+    ) -> Result<(StopReason, bool)> {
         let sh = &spec.shaping;
         let family = &leg.family;
         let dir = family.direction();
@@ -475,7 +476,7 @@ impl<'a> State<'a> {
             self.stats.outer_iterations += 1;
             if let Some(target) = leg.target {
                 if (t - target) * dir >= -1e-12 {
-                    return Ok((format!("target {target} reached"), true));
+                    return Ok((StopReason::TargetReached { target }, true));
                 }
             }
             let mut next = t + dir * step;
@@ -485,7 +486,7 @@ impl<'a> State<'a> {
                 }
             }
             let Some(cand_region) = family.region(next) else {
-                return Ok((format!("next region at {next} is not valid"), false));
+                return Ok((StopReason::InvalidRegion { at: next }, false));
             };
             let mut lin_k = self.lin.clone();
             let mut theta_k = self.theta.clone();
@@ -599,7 +600,7 @@ impl<'a> State<'a> {
                     let pa = PoleAnalysis::new(self.poles.clone(), &c)?;
                     let it = Iteration {
                         iteration: outer,
-                        stage: stage.into(),
+                        stage,
                         region: [self.region.r(), self.region.qc(), self.region.rho()],
                         accepted: true,
                         ccl_steps: used,
@@ -621,7 +622,7 @@ impl<'a> State<'a> {
                         .clone();
                     let it = Iteration {
                         iteration: outer,
-                        stage: stage.into(),
+                        stage,
                         region: [cand_region.r(), cand_region.qc(), cand_region.rho()],
                         accepted: false,
                         ccl_steps: used,
@@ -634,17 +635,16 @@ impl<'a> State<'a> {
                     step *= 0.5;
                     if step < leg.min_step {
                         return Ok((
-                            format!(
-                                "step below min_step {} (the next tighter target was not reached)",
-                                leg.min_step
-                            ),
+                            StopReason::StepTooSmall {
+                                min_step: leg.min_step,
+                            },
                             false,
                         ));
                     }
                 }
             }
         }
-        Ok(("iteration limit reached".into(), false))
+        Ok((StopReason::IterationLimit, false))
     }
 
     /// Extrapolation along the CCL step. From one CCL step to the next the poles move almost
@@ -759,10 +759,10 @@ pub fn run_ccl(
     let t0 = Instant::now();
     let mut state = State::new(space, blocks, initial, region0, t0)?;
     let legs = plan(&spec.shaping, region0)?;
-    let mut stop_reason = String::new();
+    let mut stop_reason = StopReason::NoLegs;
     let mut target_reached = true;
     for leg in &legs {
-        let (why, reached) = state.run_leg(leg, spec, "ccl", backend, progress)?;
+        let (why, reached) = state.run_leg(leg, spec, Stage::Ccl, backend, progress)?;
         stop_reason = why;
         target_reached &= reached || leg.target.is_none();
         if !reached {

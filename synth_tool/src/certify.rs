@@ -20,17 +20,19 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use crate::lmi;
+use crate::status::{CertMethod, DampingMethod};
 
 /// Verdict of the certificate.
 #[derive(Debug, Clone, Serialize)]
 pub struct Certificate {
     /// Region certified `[r, qc, rho]`.
     pub region: [f64; 3],
-    /// Solver status of the certificate SDP.
-    pub sdp_status: String,
+    /// Solver status of the certificate SDP (serialized as its name, `Solved`, ...).
+    #[serde(serialize_with = "crate::status::serialize_solver_status")]
+    pub sdp_status: clarabel::solver::SolverStatus,
     /// Where the verified P's come from: `sdp`, or `stein` (the Stein equations' solutions,
     /// used when the SDP solver does not converge), or `none`.
-    pub method: String,
+    pub method: CertMethod,
     /// Smallest normalised eigenvalue of `P` and of `s^2 P - X^T P X` over all blocks and discs
     /// (positive: the inequalities hold), computed from the returned P's.
     pub min_eigenvalue: f64,
@@ -43,7 +45,7 @@ pub struct Certificate {
     pub certified_damping: Option<f64>,
     /// Where the verified sector certificates come from: `sdp`, `lyapunov`, `sdp+lyapunov`
     /// (some blocks from each), or `none`.
-    pub damping_method: String,
+    pub damping_method: DampingMethod,
     /// Smallest normalised eigenvalue of the sector LMIs at `certified_damping` (positive).
     pub damping_min_eigenvalue: f64,
     /// Worst damping measured from the poles (not a certificate).
@@ -74,8 +76,8 @@ pub const SECTOR_CHECK_MARGIN: f64 = 1e-10;
 /// Outcome of one sector test: the method and the smallest normalised eigenvalue.
 #[derive(Debug, Clone)]
 pub struct SectorVerdict {
-    /// `sdp`, `lyapunov` or `sdp+lyapunov`.
-    pub method: String,
+    /// `sdp`, `lyapunov` or `sdp+lyapunov` (never `none`).
+    pub method: DampingMethod,
     /// Smallest normalised eigenvalue of the checked LMIs (>= [`SECTOR_CHECK_MARGIN`]).
     pub min_eigenvalue: f64,
 }
@@ -116,12 +118,12 @@ pub fn certify_sector(mats: &[DMatrix<f64>], zeta: f64) -> Option<SectorVerdict>
         worst = worst.min(e);
     }
     let method = match (used_sdp, used_lyap) {
-        (true, true) => "sdp+lyapunov",
-        (false, true) => "lyapunov",
-        _ => "sdp",
+        (true, true) => DampingMethod::SdpLyapunov,
+        (false, true) => DampingMethod::Lyapunov,
+        _ => DampingMethod::Sdp,
     };
     Some(SectorVerdict {
-        method: method.into(),
+        method,
         min_eigenvalue: worst,
     })
 }
@@ -186,7 +188,11 @@ pub fn certify(mats: &[DMatrix<f64>], region: &Region, poles: &[C64]) -> Certifi
             break;
         }
     }
-    let mut method = if min_eig > 0.0 { "sdp" } else { "none" };
+    let mut method = if min_eig > 0.0 {
+        CertMethod::Sdp
+    } else {
+        CertMethod::None
+    };
     if min_eig <= 0.0 {
         // the SDP did not give verified P's (ill-conditioned blocks): the Stein equations'
         // solutions are certificates too, and go through the same eigenvalue check
@@ -203,7 +209,7 @@ pub fn certify(mats: &[DMatrix<f64>], region: &Region, poles: &[C64]) -> Certifi
             let e = lmi::check_certificate(mats, region, &ps);
             if e > 0.0 {
                 min_eig = e;
-                method = "stein";
+                method = CertMethod::Stein;
             }
         }
     }
@@ -211,15 +217,13 @@ pub fn certify(mats: &[DMatrix<f64>], region: &Region, poles: &[C64]) -> Certifi
     let sector = certified_damping(mats, poles);
     Certificate {
         region: [region.r(), region.qc(), region.rho()],
-        sdp_status: format!("{status:?}"),
-        method: method.into(),
+        sdp_status: status,
+        method,
         min_eigenvalue: min_eig,
         poles_inside,
         certified: min_eig > 0.0 && poles_inside,
         certified_damping: sector.as_ref().map(|s| s.0),
-        damping_method: sector
-            .as_ref()
-            .map_or_else(|| "none".into(), |s| s.1.method.clone()),
+        damping_method: sector.as_ref().map_or(DampingMethod::None, |s| s.1.method),
         damping_min_eigenvalue: sector.as_ref().map_or(f64::NAN, |s| s.1.min_eigenvalue),
         measured_damping: measured_damping(poles),
     }
@@ -354,7 +358,7 @@ mod sector_tests {
             z < zm && z >= zm - 2.0 * DAMPING_RESOLUTION,
             "{z} vs {zm} ({v:?})"
         );
-        assert_eq!(v.method, "sdp", "{v:?}");
+        assert_eq!(v.method, DampingMethod::Sdp, "{v:?}");
     }
 
     #[test]

@@ -64,6 +64,7 @@ use serde::Serialize;
 use crate::ccl::{self, Iteration};
 use crate::error::{Result, SynthError};
 use crate::lmi::{self, AffineBlock, ParamSpace, SdpBackend};
+use crate::status::{CertMethod, PerPair, Stage, StopReason};
 
 /// One sampled modal block to build: Laplacian eigenvalue, how often its poles occur, the
 /// actuator lag (s, 0 = ideal plant) and a label for reports. A list of these is the set the
@@ -575,10 +576,11 @@ fn best_centre(score: &dyn Fn(f64, usize) -> f64) -> Option<f64> {
 pub struct DiscreteCertificate {
     /// The z region.
     pub region: ZRegion,
-    /// Solver status of the certificate SDP.
-    pub sdp_status: String,
-    /// `sdp`, `stein` or `none` (as `certify::Certificate`).
-    pub method: String,
+    /// Solver status of the certificate SDP, one per disc pair (printed `Solved+Solved`).
+    pub sdp_status: PerPair<clarabel::solver::SolverStatus>,
+    /// `sdp`, `stein` or `none` (as `certify::Certificate`), one per disc pair (printed
+    /// `sdp+stein`).
+    pub method: PerPair<CertMethod>,
     /// Smallest normalised eigenvalue of `P` and of the Stein forms (positive: they hold).
     pub min_eigenvalue: f64,
     /// Every sampled pole strictly inside the region.
@@ -608,12 +610,12 @@ pub fn certify_discrete(
         methods.push(m);
         worst = worst.min(e);
     }
-    let (status, method, min_eig) = (statuses.join("+"), methods.join("+"), worst);
+    let (status, method, min_eig) = (PerPair(statuses), PerPair(methods), worst);
     let poles_inside = poles.iter().all(|z| region.contains(*z));
     DiscreteCertificate {
         region: *region,
         sdp_status: status,
-        certified: min_eig > 0.0 && poles_inside && !method.contains("none"),
+        certified: min_eig > 0.0 && poles_inside && !method.0.contains(&CertMethod::None),
         method,
         min_eigenvalue: min_eig,
         poles_inside,
@@ -623,7 +625,10 @@ pub fn certify_discrete(
 }
 
 /// One disc pair: (SDP status, `sdp`/`stein`/`none`, smallest normalised eigenvalue).
-fn certify_pair(mats: &[DMatrix<f64>], discs: &[(f64, f64); 2]) -> (String, &'static str, f64) {
+fn certify_pair(
+    mats: &[DMatrix<f64>],
+    discs: &[(f64, f64); 2],
+) -> (clarabel::solver::SolverStatus, CertMethod, f64) {
     let mut status = clarabel::solver::SolverStatus::Unsolved;
     let mut min_eig = f64::NEG_INFINITY;
     for margin in [1e-6, 1e-7, 1e-8] {
@@ -633,7 +638,7 @@ fn certify_pair(mats: &[DMatrix<f64>], discs: &[(f64, f64); 2]) -> (String, &'st
             lmi::check_certificate_discs(mats, discs, ps)
         });
         if min_eig > 0.0 {
-            return (format!("{status:?}"), "sdp", min_eig);
+            return (status, CertMethod::Sdp, min_eig);
         }
     }
     // the Stein equations' solutions are certificates too, through the same eigenvalue check
@@ -649,10 +654,10 @@ fn certify_pair(mats: &[DMatrix<f64>], discs: &[(f64, f64); 2]) -> (String, &'st
     if let Some(ps) = ps {
         let e = lmi::check_certificate_discs(mats, discs, &ps);
         if e > 0.0 {
-            return (format!("{status:?}"), "stein", e);
+            return (status, CertMethod::Stein, e);
         }
     }
-    (format!("{status:?}"), "none", min_eig)
+    (status, CertMethod::None, min_eig)
 }
 
 // ------------------------------------------------------------------------------- refinement
@@ -667,7 +672,7 @@ pub struct DiscreteRefine {
     /// Objective evaluations.
     pub evaluations: usize,
     /// Why it stopped.
-    pub stop_reason: String,
+    pub stop_reason: StopReason,
     /// One entry per decay target tried.
     pub history: Vec<Iteration>,
 }
@@ -801,7 +806,7 @@ pub fn refine_discrete(
         let s = to_s(&block_poles_z(blocks, modes, &theta)?, dt);
         let it = iteration(
             k + 1,
-            "refine_z",
+            Stage::RefineZ,
             r,
             ok,
             &s,
@@ -833,9 +838,9 @@ pub fn refine_discrete(
         }
     }
     let stop_reason = match (accepted_d, fail_hi) {
-        (Some(lo), Some(hi)) => format!("decay target bracketed in [{lo:.4}, {hi:.4}]"),
-        (Some(_), None) => "iteration limit reached while still improving".into(),
-        _ => format!("no sampled-loop controller with damping >= {zeta} was found"),
+        (Some(lo), Some(hi)) => StopReason::DecayBracketed { lo, hi },
+        (Some(_), None) => StopReason::StillImproving,
+        _ => StopReason::NoSampledController { zeta },
     };
     Ok(DiscreteRefine {
         theta,
@@ -848,7 +853,7 @@ pub fn refine_discrete(
 
 fn iteration(
     k: usize,
-    stage: &str,
+    stage: Stage,
     r: f64,
     accepted: bool,
     s: &[C64],
@@ -858,7 +863,7 @@ fn iteration(
     let (dom, damp, maxm) = figures(s);
     Iteration {
         iteration: k,
-        stage: stage.into(),
+        stage,
         region: [r, f64::NAN, f64::NAN],
         accepted,
         ccl_steps: 0,

@@ -20,6 +20,7 @@ pub mod report;
 pub mod robust;
 pub mod sampled;
 pub mod start;
+pub mod status;
 pub mod synth;
 
 pub use error::{Result, SynthError};

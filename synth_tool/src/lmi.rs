@@ -435,12 +435,23 @@ fn sym_from(x: &[f64], base: usize, m: usize) -> DMatrix<f64> {
     DMatrix::from_fn(m, m, |i, j| x[scol(base, i, j)])
 }
 
-fn solve(
-    n_var: usize,
-    cost: Vec<f64>,
-    bld: Builder,
-    verbose: bool,
-) -> (SolverStatus, Vec<f64>, f64, u32, f64, usize) {
+/// What [`solve`] returns: Clarabel's solution, with the problem's cone count.
+struct SdpSolution {
+    /// Clarabel's status (`NumericalError` when the solver could not be set up).
+    status: SolverStatus,
+    /// The primal variables (zeros when the solver could not be set up).
+    x: Vec<f64>,
+    /// Objective value (NaN when the solver could not be set up).
+    objective: f64,
+    /// Interior-point iterations.
+    iterations: u32,
+    /// Solver time, s.
+    solve_time: f64,
+    /// Cones of the problem.
+    cones: usize,
+}
+
+fn solve(n_var: usize, cost: Vec<f64>, bld: Builder, verbose: bool) -> SdpSolution {
     let p = CscMatrix::<f64>::zeros((n_var, n_var));
     let a = CscMatrix::new_from_triplets(bld.offset, n_var, bld.rows, bld.cols, bld.vals);
     // faer's supernodal LDL^T factors the dense Hessian blocks of the PSD cones with dense
@@ -460,23 +471,23 @@ fn solve(
         Ok(mut solver) => {
             solver.solve();
             let s = &solver.solution;
-            (
-                s.status,
-                s.x.clone(),
-                s.obj_val,
-                s.iterations,
-                s.solve_time,
-                ncones,
-            )
+            SdpSolution {
+                status: s.status,
+                x: s.x.clone(),
+                objective: s.obj_val,
+                iterations: s.iterations,
+                solve_time: s.solve_time,
+                cones: ncones,
+            }
         }
-        Err(_) => (
-            SolverStatus::NumericalError,
-            vec![0.0; n_var],
-            f64::NAN,
-            0,
-            0.0,
-            ncones,
-        ),
+        Err(_) => SdpSolution {
+            status: SolverStatus::NumericalError,
+            x: vec![0.0; n_var],
+            objective: f64::NAN,
+            iterations: 0,
+            solve_time: 0.0,
+            cones: ncones,
+        },
     }
 }
 
@@ -574,7 +585,14 @@ impl SdpBackend for Clarabel {
         if let Some(bound) = bound {
             bld.feedthrough(bound);
         }
-        let (status, x, obj, iters, time, ncones) = solve(n_var, cost, bld, self.verbose);
+        let SdpSolution {
+            status,
+            x,
+            objective,
+            iterations,
+            solve_time,
+            cones,
+        } = solve(n_var, cost, bld, self.verbose);
         let usable = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
             && x.iter().all(|v| v.is_finite());
         let pick = |bi: usize, l: usize, q: bool, m: usize| -> DMatrix<f64> {
@@ -612,10 +630,10 @@ impl SdpBackend for Clarabel {
             },
             theta: x[..nth].to_vec(),
             lyap,
-            objective: obj,
-            iterations: iters,
-            solve_time: time,
-            size: (n_var, ncones),
+            objective,
+            iterations,
+            solve_time,
+            size: (n_var, cones),
         }
     }
 }
@@ -695,7 +713,7 @@ pub fn certificate_sdp_discs(
             }
         }
     }
-    let (status, x, _, _, _, _) = solve(n_var, cost, bld, verbose);
+    let SdpSolution { status, x, .. } = solve(n_var, cost, bld, verbose);
     if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
         || x.iter().any(|v| !v.is_finite())
     {
@@ -924,7 +942,7 @@ pub fn sector_sdp(
         bld.cst(o, 0, 0, 1.0);
         bld.var(o, 0, 0, tcol, -1.0);
     }
-    let (status, x, _, _, _, _) = solve(n_var, cost, bld, verbose);
+    let SdpSolution { status, x, .. } = solve(n_var, cost, bld, verbose);
     if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
         || x.iter().any(|v| !v.is_finite())
     {

@@ -112,6 +112,7 @@ fn load_formation(path: &Path) -> Result<Formation> {
     )?)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn synth_cmd(
     config: &Path,
     out: &Path,
@@ -159,7 +160,7 @@ fn synth_cmd(
     };
     let mut backend = synth_tool::lmi::Clarabel::default();
     let mut progress = |it: &synth_tool::ccl::Iteration| {
-        if it.iteration == 0 && it.stage == "start" {
+        if it.iteration == 0 && it.stage == synth_tool::status::Stage::Start {
             // the any-start region: one line, also with --quiet
             eprintln!("synth_tool: {}", it.solver_notes.join("; "));
             return;

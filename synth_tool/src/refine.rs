@@ -28,6 +28,7 @@ use formation_core::{Controller, Region};
 use crate::ccl::{self, Iteration};
 use crate::error::Result;
 use crate::lmi::{AffineBlock, FeedthroughBound, ParamSpace};
+use crate::status::{Stage, StopReason};
 
 /// Result of the refinement.
 #[derive(Debug, Clone)]
@@ -43,7 +44,7 @@ pub struct RefineResult {
     /// CCL counters of the refinement.
     pub stats: ccl::Stats,
     /// Why it stopped.
-    pub stop_reason: String,
+    pub stop_reason: StopReason,
     /// History entries (one per restart).
     pub history: Vec<Iteration>,
     /// Seconds.
@@ -299,7 +300,7 @@ pub fn refine(
         let pa = formation_core::PoleAnalysis::new(poles.clone(), &c)?;
         let it = Iteration {
             iteration: k + 1,
-            stage: "refine".into(),
+            stage: Stage::Refine,
             region: [r, f64::NAN, f64::NAN],
             accepted: ok,
             ccl_steps: 0,
@@ -356,9 +357,9 @@ pub fn refine(
         .as_ref()
         .map_or(sigma_before, |(_, reg)| reg.sigma());
     let stop_reason = match (accepted_d, fail_hi) {
-        (Some(lo), Some(hi)) => format!("decay target bracketed in [{lo:.4}, {hi:.4}]"),
-        (Some(_), None) => "iteration limit reached while still improving".into(),
-        _ => format!("no controller with damping >= {zeta} was found"),
+        (Some(lo), Some(hi)) => StopReason::DecayBracketed { lo, hi },
+        (Some(_), None) => StopReason::StillImproving,
+        _ => StopReason::NoController { zeta },
     };
     Ok(RefineResult {
         accepted,

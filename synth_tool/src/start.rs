@@ -42,6 +42,7 @@ use serde::Serialize;
 use crate::ccl::{self, CclResult, Family, FamilyKind, Leg, Progress, State};
 use crate::error::{Result, SynthError};
 use crate::lmi::{AffineBlock, ParamSpace, SdpBackend};
+use crate::status::{Stage, StopReason};
 
 /// How a run started when its initial controller missed the initial region.
 #[derive(Debug, Clone, Serialize)]
@@ -249,14 +250,14 @@ fn run_legs(
     first_is_approach: bool,
     backend: &mut dyn SdpBackend,
     progress: Progress<'_>,
-) -> Result<(String, bool)> {
-    let mut stop_reason = String::new();
+) -> Result<(StopReason, bool)> {
+    let mut stop_reason = StopReason::NoLegs;
     let mut target_reached = true;
     for (k, leg) in legs.iter().enumerate() {
         let stage = if k == 0 && first_is_approach {
-            "start"
+            Stage::Start
         } else {
-            "ccl"
+            Stage::Ccl
         };
         let (why, reached) = state.run_leg(leg, spec, stage, backend, progress)?;
         stop_reason = why;
@@ -356,7 +357,7 @@ pub fn run_ccl_start(
                 info.region = [g.r(), g.qc(), g.rho()];
                 info.sigma = g.sigma();
                 // the announcement: the first history entry, stage `start`
-                state.history[0].stage = "start".into();
+                state.history[0].stage = Stage::Start;
                 state.history[0].solver_notes = vec![info.describe()];
                 progress(&state.history[0]);
                 let (why, reached) =

@@ -408,7 +408,7 @@ pub(super) fn convergence_figure(formation: &Formation, out: &SynthOutput) -> Co
         damping_floor: out.damping_floor,
         refine_start: acc
             .iter()
-            .find(|it| it.stage == "refine")
+            .find(|it| it.stage == crate::status::Stage::Refine)
             .map(|it| it.iteration as f64),
     }
 }
