@@ -218,7 +218,7 @@ mod tests {
         );
         let why = StopReason::DecayBracketed {
             lo: 2.0,
-            hi: 2.00345,
+            hi: 2.00347,
         };
         assert_eq!(
             why.to_string(),
