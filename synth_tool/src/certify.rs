@@ -20,7 +20,7 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use crate::lmi;
-use crate::status::{CertMethod, DampingMethod};
+use crate::status::{CertMethod, DampingBy, DampingMethod};
 
 /// Verdict of the certificate.
 #[derive(Debug, Clone, Serialize)]
@@ -56,9 +56,11 @@ impl Certificate {
     /// The larger of two certified damping floors: the sector's and `disc_floor` (the damping
     /// floor of a certified region's disc, when the design guarantees one), with the name of
     /// the certificate that gives it (`sector` or `disc`). None when neither is certified.
-    pub fn best_damping(&self, disc_floor: Option<f64>) -> Option<(f64, &'static str)> {
-        let disc = disc_floor.filter(|_| self.certified).map(|z| (z, "disc"));
-        let sector = self.certified_damping.map(|z| (z, "sector"));
+    pub fn best_damping(&self, disc_floor: Option<f64>) -> Option<(f64, DampingBy)> {
+        let disc = disc_floor
+            .filter(|_| self.certified)
+            .map(|z| (z, DampingBy::Disc));
+        let sector = self.certified_damping.map(|z| (z, DampingBy::Sector));
         match (sector, disc) {
             (Some(a), Some(b)) => Some(if b.0 > a.0 { b } else { a }),
             (a, b) => a.or(b),
@@ -276,7 +278,7 @@ pub fn markdown_section(cert: &Certificate, disc_floor: Option<f64>) -> String {
         cert.best_damping(disc_floor)
             .map_or("none".to_string(), |(z, by)| format!(
                 "{z:.4} (by the {})",
-                if by == "disc" {
+                if by == DampingBy::Disc {
                     "region's disc"
                 } else {
                     "conic sector"

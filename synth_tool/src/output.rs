@@ -7,6 +7,7 @@ use formation_core::{Formation, Gains};
 use serde_json::json;
 
 use crate::error::Result;
+use crate::status::DampingBy;
 use crate::synth::SynthOutput;
 
 /// Gains file text: `controller: {F, G, K, H}` plus `design:` metadata.
@@ -83,7 +84,7 @@ pub fn gains_yaml(formation: &Formation, res: &SynthOutput) -> Result<String> {
 pub fn damping_note(res: &SynthOutput) -> String {
     let c = &res.certificate;
     let which = match c.best_damping(res.damping_floor) {
-        Some((z, "disc")) => format!("certified damping {z:.4} by the region's disc"),
+        Some((z, DampingBy::Disc)) => format!("certified damping {z:.4} by the region's disc"),
         Some((z, _)) => format!(
             "certified damping {z:.4} by the conic sector (Chilali-Gahinet, {} certificate)",
             c.damping_method
@@ -158,7 +159,11 @@ pub fn summary(res: &SynthOutput) -> String {
             .best_damping(res.damping_floor)
             .map_or("none".to_string(), |(z, by)| format!(
                 "{z:.4} ({})",
-                if by == "disc" { "disc" } else { "conic sector" }
+                if by == DampingBy::Disc {
+                    "disc"
+                } else {
+                    "conic sector"
+                }
             )),
         res.analysis.max_modulus,
         res.ccl.stats.outer_iterations,

@@ -171,6 +171,26 @@ impl fmt::Display for DampingMethod {
     }
 }
 
+/// Which certificate gives a design's certified damping floor
+/// ([`crate::certify::Certificate::best_damping`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DampingBy {
+    /// The conic-sector LMI.
+    Sector,
+    /// The certified region's disc.
+    Disc,
+}
+
+impl fmt::Display for DampingBy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.pad(match self {
+            DampingBy::Sector => "sector",
+            DampingBy::Disc => "disc",
+        })
+    }
+}
+
 /// Serializes a Clarabel status as its name (`Solved`, `AlmostSolved`, ...).
 pub fn serialize_solver_status<S: Serializer>(
     st: &clarabel::solver::SolverStatus,
@@ -234,6 +254,10 @@ mod tests {
             clarabel::solver::SolverStatus::AlmostSolved,
         ]);
         assert_eq!(j(serde_json::to_value(&st).unwrap()), "Solved+AlmostSolved");
+        assert_eq!(
+            j(serde_json::to_value(DampingBy::Sector).unwrap()),
+            "sector"
+        );
         let m = PerPair(vec![CertMethod::Sdp, CertMethod::Stein]);
         assert_eq!(m.to_string(), "sdp+stein");
     }
