@@ -678,7 +678,7 @@ pub struct DiscreteRefine {
 }
 
 /// Per-constraint normalised violations for decay target `d`, on `s = ln(z)/dt` of every
-/// sampled pole: `Re s <= -d`, `damping >= zeta + 5e-4`, `|s| <= 0.999 r`, and
+/// sampled pole: `Re s <= -d`, `damping >= zeta + 1e-4`, `|s| <= 0.999 r`, and
 /// `ln|eig(Phi~)|/dt <= -0.05`. All negative: every constraint holds with margin.
 #[allow(clippy::too_many_arguments)]
 fn violations(
@@ -696,7 +696,7 @@ fn violations(
             let s = z.ln() / dt;
             let m = s.norm();
             v.push((s.re + d) / d);
-            v.push(zeta + 5e-4 - if m > 0.0 { -s.re / m } else { 0.0 });
+            v.push(zeta + 1e-4 - if m > 0.0 { -s.re / m } else { 0.0 });
             v.push((m - BANDWIDTH_FRACTION * r) / r);
         }
     }
@@ -760,6 +760,17 @@ pub fn refine_discrete(
             }
             if best.1 < -0.005 {
                 break;
+            }
+        }
+        // the smoothed BFGS stalls on the nonsmooth maximum where several constraints are
+        // active together (decay, damping and bandwidth at the optimum): a Nelder-Mead polish
+        // on the exact maximum violation from its best point, when it has not passed
+        if best.1 >= -1e-4 {
+            let mut f = |xx: &[f64]| exact(xx);
+            let (x, fx) = nelder_mead(&mut f, &best.0, 0.02, 3000);
+            *evals += 3000;
+            if fx < best.1 {
+                best = (x, fx);
             }
         }
         (unscale(&best.0), best.1)
@@ -849,6 +860,73 @@ pub fn refine_discrete(
         stop_reason,
         history,
     })
+}
+
+/// Nelder-Mead (standard coefficients 1, 2, 1/2, 1/2) minimising `f` from `x0` with an initial
+/// simplex of relative step `step`, at most `max_evals` evaluations. Returns the best point.
+fn nelder_mead(
+    f: &mut dyn FnMut(&[f64]) -> f64,
+    x0: &[f64],
+    step: f64,
+    max_evals: usize,
+) -> (Vec<f64>, f64) {
+    let n = x0.len();
+    let mut pts: Vec<(Vec<f64>, f64)> = Vec::with_capacity(n + 1);
+    pts.push((x0.to_vec(), f(x0)));
+    for i in 0..n {
+        let mut x = x0.to_vec();
+        x[i] += step * x[i].abs().max(1.0);
+        let fx = f(&x);
+        pts.push((x, fx));
+    }
+    let mut evals = n + 1;
+    let lin = |a: &[f64], b: &[f64], t: f64| -> Vec<f64> {
+        a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect()
+    };
+    while evals < max_evals {
+        pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let worst = pts[n].clone();
+        let mut c = vec![0.0; n];
+        for (x, _) in &pts[..n] {
+            for (ci, xi) in c.iter_mut().zip(x) {
+                *ci += xi / n as f64;
+            }
+        }
+        // reflection, expansion, contraction, shrink
+        let xr = lin(&c, &worst.0, -1.0);
+        let fr = f(&xr);
+        evals += 1;
+        if fr < pts[0].1 {
+            let xe = lin(&c, &worst.0, -2.0);
+            let fe = f(&xe);
+            evals += 1;
+            pts[n] = if fe < fr { (xe, fe) } else { (xr, fr) };
+        } else if fr < pts[n - 1].1 {
+            pts[n] = (xr, fr);
+        } else {
+            let xc = lin(&c, &worst.0, 0.5);
+            let fc = f(&xc);
+            evals += 1;
+            if fc < worst.1 {
+                pts[n] = (xc, fc);
+            } else {
+                let best = pts[0].0.clone();
+                for p in pts.iter_mut().skip(1) {
+                    p.0 = lin(&best, &p.0, 0.5);
+                    p.1 = f(&p.0);
+                }
+                evals += n;
+            }
+        }
+        let spread = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max)
+            - pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        if spread.abs() < 1e-12 {
+            break;
+        }
+    }
+    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let b = pts.swap_remove(0);
+    (b.0, b.1)
 }
 
 fn iteration(

@@ -79,9 +79,8 @@ fn the_sampled_loop_is_certified_at_100_hz_and_the_simulation_decays_as_certifie
     // the certificate bounds the measured figures, and is close to them for the decay
     assert!(c.decay >= dom && c.decay - dom < 5e-3, "{} {dom}", c.decay);
     assert!(c.image.min_damping <= damp && c.image.max_modulus >= maxm);
-    // targets of the issue: decay -2.0 certified (reached: see README_PART), damping >= 0.5
-    // measured, |ln z/dt| <= 28
-    assert!(c.decay <= -1.98, "{}", c.decay);
+    // targets of the issue: decay -2.0 certified, damping >= 0.5 measured, |ln z/dt| <= 28
+    assert!(c.decay <= -2.0, "{}", c.decay);
     assert!(damp >= 0.5, "{damp}");
     assert!(maxm <= 28.0, "{maxm}");
     assert!(out.phi_radius < 1.0 && out.controller.has_integral_structure());
@@ -106,7 +105,8 @@ fn the_sampled_loop_at_20_hz_is_certified_and_stable() {
         c.decay, c.image.min_damping, c.image.max_modulus, out.seconds
     );
     assert!(c.certified, "{c:?}");
-    assert!(c.decay <= -0.95, "{}", c.decay);
+    // ahead of the issue's uncertified Nelder-Mead figure at 20 Hz (-0.95)
+    assert!(c.decay <= -0.98, "{}", c.decay);
     assert!(damp >= 0.5 && maxm <= 28.0);
     let fit = fitted_decay(&f, &out, 4.0, 15.0);
     println!("sim1 formation-error envelope decay {fit:.4} 1/s against dominant {dom:.4}");

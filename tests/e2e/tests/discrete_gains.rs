@@ -21,7 +21,7 @@ fn lockstep_with_discrete_gains_equals_the_simulation_and_decays_at_the_certifie
     )
     .unwrap();
     let d = g.discrete_at(&f).unwrap().clone();
-    let certified = g.meta.dominant_pole_real.unwrap();
+    let dominant = g.meta.dominant_pole_real.unwrap();
     let mut sc = f.scenario("sim1").unwrap().clone();
     sc.duration = 12.0;
     let sim = simulate_discrete(&f, &d, &sc, &SimOptions::default()).unwrap();
@@ -64,12 +64,12 @@ fn lockstep_with_discrete_gains_equals_the_simulation_and_decays_at_the_certifie
     let slope = env.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
         / env.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
     eprintln!(
-        "e2e discrete gains: max |DDS - simulation| = {diff:e}; error decay {slope:.4} 1/s against the certified dominant {certified:.4}; {:.1} s",
+        "e2e discrete gains: max |DDS - simulation| = {diff:e}; error decay {slope:.4} 1/s against the dominant pole {dominant:.4} (certified decay: design.z_region); {:.1} s",
         t.elapsed().as_secs_f64()
     );
     assert_eq!(diff, 0.0, "not bit-identical: {diff}");
     assert!(
-        (slope - certified).abs() < 0.1 * certified.abs(),
-        "decay {slope} vs certified {certified}"
+        (slope - dominant).abs() < 0.1 * dominant.abs(),
+        "decay {slope} vs dominant {dominant}"
     );
 }
