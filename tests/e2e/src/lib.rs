@@ -26,7 +26,27 @@ pub fn bins() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let st = Command::new(cargo)
+        let mut c = Command::new(cargo);
+        // the variables cargo sets for this test process: `ring`'s build script reruns when
+        // CARGO_MANIFEST_DIR changes, so passing them on rebuilt ring, RustDDS and every node
+        // (about 3 minutes) here and again in the next plain `cargo build`
+        for (k, _) in std::env::vars_os() {
+            let k = k.to_string_lossy().into_owned();
+            if k.starts_with("CARGO_MANIFEST_")
+                || k.starts_with("CARGO_PKG_")
+                || k.starts_with("CARGO_BIN_")
+                || [
+                    "CARGO_CRATE_NAME",
+                    "CARGO_PRIMARY_PACKAGE",
+                    "CARGO_TARGET_TMPDIR",
+                    "CARGO_RUSTC_CURRENT_DIR",
+                ]
+                .contains(&k.as_str())
+            {
+                c.env_remove(&k);
+            }
+        }
+        let st = c
             .current_dir(root())
             .env("OPENBLAS_NUM_THREADS", "1")
             .args([
@@ -58,9 +78,35 @@ pub fn out_dir(name: &str) -> PathBuf {
     d
 }
 
+/// Real-time runs of one test binary take this lock exclusively, lockstep runs share it.
+static MACHINE: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// A run's hold on the machine ([`slot`]); released when dropped.
+pub enum Slot {
+    /// A real-time run: nothing else of this test binary runs.
+    Alone(std::sync::RwLockWriteGuard<'static, ()>),
+    /// A lockstep run: shared with the other lockstep runs.
+    Shared(std::sync::RwLockReadGuard<'static, ()>),
+}
+
+/// Waits until a run may start: a real-time run (`realtime`) has the machine to itself within
+/// this test binary, lockstep runs share it. Real-time nodes keep wall-clock deadlines of a
+/// few periods (the 5-period timeouts of the fault policies), and a second formation sharing
+/// the 2 cores stalls them by more than that; lockstep runs only get slower. A poisoned lock
+/// (a test that panicked holding it) is taken anyway.
+pub fn slot(realtime: bool) -> Slot {
+    if realtime {
+        Slot::Alone(MACHINE.write().unwrap_or_else(|e| e.into_inner()))
+    } else {
+        Slot::Shared(MACHINE.read().unwrap_or_else(|e| e.into_inner()))
+    }
+}
+
 /// Runs `cmd` (program and arguments) inside a private network namespace, from the workspace
 /// root, with the node binaries' directory in `FORMATION_BIN_DIR`.
+/// A command line that says `--realtime` runs alone ([`slot`]).
 pub fn in_netns(cmd: &[&str]) -> Output {
+    let _slot = slot(cmd.iter().any(|a| a.contains("--realtime")));
     let mut c = Command::new(root().join("tests/e2e/run.sh"));
     c.current_dir(root())
         .env("FORMATION_BIN_DIR", bins())
@@ -364,6 +410,40 @@ pub mod runlog {
             .take_while(|c| c.is_ascii_digit())
             .collect();
         digits.parse().ok()
+    }
+
+    /// Every brake episode in a real-time plant_sim log, in the order they began: (agent from
+    /// 1, first braked step, the step its command counted again, or `last_step + 1` when the
+    /// run ended braked). The plant counts `command_timeout` once per agent and braked step,
+    /// so the lengths of the episodes add up to that counter.
+    pub fn brake_episodes(plant_log: &str, last_step: u64) -> Vec<(u64, u64, u64)> {
+        let mut episodes: Vec<(u64, u64, Option<u64>)> = Vec::new();
+        for l in plant_log.lines() {
+            if l.contains("): braking it") {
+                if let (Some(a), Some(k)) = (
+                    number_after(l, "the command of agent "),
+                    number_after(l, "old at step "),
+                ) {
+                    episodes.push((a, k, None));
+                }
+            } else if l.contains(" commands again (step ") {
+                if let (Some(a), Some(k)) =
+                    (number_after(l, "]: agent "), number_after(l, " at step "))
+                {
+                    if let Some(e) = episodes
+                        .iter_mut()
+                        .rev()
+                        .find(|e| e.0 == a && e.2.is_none())
+                    {
+                        e.2 = Some(k);
+                    }
+                }
+            }
+        }
+        episodes
+            .into_iter()
+            .map(|(a, from, to)| (a, from, to.unwrap_or(last_step + 1)))
+            .collect()
     }
 
     /// The line of `text` containing `needle`.

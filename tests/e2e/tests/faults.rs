@@ -8,7 +8,9 @@
 use std::time::Instant;
 
 use formation_core::sim::{simulate_with, trajectory_csv, SimOptions};
-use formation_e2e::runlog::{errors, line_from, line_with, log, number_after, summary};
+use formation_e2e::runlog::{
+    brake_episodes, errors, line_from, line_with, log, number_after, summary,
+};
 use formation_e2e::{launch, max_difference, paper, root};
 
 /// Runs `body` (bash) in a private network namespace with `$BIN` (the node binaries),
@@ -115,23 +117,35 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     );
     let s = summary(&dir);
     assert!(s.completed, "{s:?}");
-    // the kill is 20 s into the run: a hiccup of the loaded machine at start-up is not it
-    let (brake, braked_at) =
-        line_from(&plant, "the command of agent 3", "old at step ", 1500).expect("braking said");
-    let last = number_after(brake, "(step ").unwrap();
-    let (_, returned) =
-        line_from(&plant, "agent 3 commands again", "at step ", braked_at).expect("release said");
-    let back = line_from(&plant, "agent 3 commands again", "at step ", braked_at)
-        .unwrap()
-        .0;
+    // every brake episode the plant logged: the kill's (agent 3, 20 s into the run, out for
+    // the respawn delay of 1 s and its start-up), and any an agent's stall on this loaded
+    // machine caused (a few steps each); every braked agent-step is in one of them
     let dt = s.dt;
-    // held for command_timeout (5 periods), braked from the next step on
-    assert!(braked_at - last == 6, "{brake}");
+    let episodes = brake_episodes(&plant, s.steps as u64);
     let braked = s.count("command_timeout");
-    assert!(
-        braked >= returned - braked_at && braked <= returned - braked_at + 5,
-        "{braked} braked agent-steps, {brake} / {back}"
+    let total: u64 = episodes.iter().map(|&(_, from, to)| to - from).sum();
+    assert_eq!(
+        braked, total,
+        "the counter against the logged episodes {episodes:?}"
     );
+    let kill = *episodes
+        .iter()
+        .filter(|e| e.0 == 3)
+        .max_by_key(|e| e.2 - e.1)
+        .expect("agent 3 braked");
+    let (_, braked_at, returned) = kill;
+    assert!(
+        (returned - braked_at) as f64 * dt >= 1.0 && braked_at as f64 * dt > 15.0,
+        "the kill's episode is the longest of agent 3: {episodes:?}"
+    );
+    let (brake, _) = line_from(&plant, "the command of agent 3", "old at step ", braked_at)
+        .expect("braking said");
+    let last = number_after(brake, "(step ").unwrap();
+    let (back, _) =
+        line_from(&plant, "agent 3 commands again", "at step ", braked_at).expect("release said");
+    // held for command_timeout (5 periods), braked from the next step on
+    assert!(braked_at - last == 6, "{brake} / {back}");
+    let others: Vec<_> = episodes.iter().filter(|e| **e != kill).collect();
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
     let at = |k: u64| e[k as usize];
     let before = at(last).1;
@@ -143,7 +157,7 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
         .map(|x| (x.2[0] - at(last).2[0]).hypot(x.2[1] - at(last).2[1]))
         .fold(0.0, f64::max);
     eprintln!(
-        "e2e kill realtime: last command of agent 3 at t = {:.2} s, braked from {:.2} s, commands again at {:.2} s (outage {:.2} s, {braked} braked steps); formation error {before:.2e} m before, peak {peak:.3} m after; below 1 cm again {recovery:.2} s after the return (t = {:.2} s); steering point moved {drift:.3} m at most, final steering point error {:.3e} m",
+        "e2e kill realtime: last command of agent 3 at t = {:.2} s, braked from {:.2} s, commands again at {:.2} s (outage {:.2} s, {braked} braked agent-steps in all, other episodes (agent, from, to) {others:?}); formation error {before:.2e} m before, peak {peak:.3} m after; below 1 cm again {recovery:.2} s after the return (t = {:.2} s); steering point moved {drift:.3} m at most, final steering point error {:.3e} m",
         last as f64 * dt,
         braked_at as f64 * dt,
         returned as f64 * dt,
@@ -243,13 +257,38 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
         agents.contains("sensor 2<-4 delivers again (step 8"),
         "returned at t = 8 s: {agents}"
     );
+    // agent 2 keeps 2<-3 through the silence of 2<-4: a stall of this loaded machine longer
+    // than sensor_timeout may silence 2<-3 too (and with it every sensor of agent 2), but
+    // only for the stall, never for the 3 s of the silence
+    let mut gaps = Vec::new();
+    for l in agents.lines() {
+        if l.contains("agent 2: sensor 2<-3 silent for") {
+            gaps.push((number_after(l, "after step ").unwrap(), None));
+        } else if l.contains("agent 2: sensor 2<-3 delivers again (step ") {
+            if let Some(g) = gaps.last_mut() {
+                g.1 = number_after(l, "delivers again (step ");
+            }
+        }
+    }
     assert!(
-        !agents.contains("every sensor is silent"),
-        "agent 2 keeps 2<-3"
+        gaps.iter()
+            .all(|&(from, to)| to.is_some_and(|to| to <= from + 25)),
+        "agent 2 keeps 2<-3 but for stalls of at most 0.25 s: silent (after step, back at step) {gaps:?}"
+    );
+    assert!(
+        !gaps.iter().any(|g| (500..800).contains(&g.0))
+            || agents.contains("every sensor is silent"),
+        "agent 2 with 2<-3 and 2<-4 both silent says so: {gaps:?}"
     );
     let stats = line_with(&agents, "agent 2: stopping; stats").expect("agent 2 stats");
     let without = number_after(stats, "\"steps_without_edge\":").unwrap_or(0);
-    assert!((250..=300).contains(&without), "{stats}");
+    // the 3 s of the silence less sensor_timeout, and the steps of any stall outside it
+    let stalls: u64 = gaps
+        .iter()
+        .filter(|g| !(500..800).contains(&g.0))
+        .map(|&(from, to)| to.unwrap_or(from) - from)
+        .sum();
+    assert!((250..=300 + stalls).contains(&without), "{stats}");
     let diag = std::fs::read_to_string(dir.join("diagnostics.jsonl")).unwrap_or_default();
     let warned = diag.lines().any(|l| {
         let v: serde_json::Value = serde_json::from_str(l).unwrap();
@@ -284,7 +323,7 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
     let k0 = (5.0 / s.dt) as usize;
     let during = e[k0..k0 + 300].iter().map(|x| x.1).fold(0.0, f64::max);
     eprintln!(
-        "e2e silent sensor: agent 2 computed {without} steps without 2<-4; formation error {:.3e} m at the silence, at most {during:.3e} m during it, {:.3e} m at the end ({} /diagnostics statuses)",
+        "e2e silent sensor: agent 2 computed {without} steps without 2<-4 (2<-3 silent in stalls: {gaps:?}); formation error {:.3e} m at the silence, at most {during:.3e} m during it, {:.3e} m at the end ({} /diagnostics statuses)",
         e[k0].1,
         s.final_formation_error,
         diag.lines().count()

@@ -12,6 +12,7 @@ use formation_e2e::{bins, launch, out_dir, reference_csv, root};
 
 fn multihost(name: &str, args: &[&str]) -> (Output, std::path::PathBuf) {
     let dir = out_dir(name);
+    let _slot = formation_e2e::slot(args.contains(&"--realtime"));
     let t = Instant::now();
     let o = Command::new(root().join("launch_scripts/run_multihost.sh"))
         .current_dir(root())
