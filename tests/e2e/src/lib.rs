@@ -446,6 +446,19 @@ pub mod runlog {
             .collect()
     }
 
+    /// The first step at or after `from` from which the formation error of [`errors`] stays
+    /// below `below` (m) for `hold` steps: when a formation has recovered from a fault. A
+    /// later, unrelated disturbance (a stall of the loaded machine braking an agent for a
+    /// step or two, logged as its own brake episode) does not undo it.
+    pub fn recovered_at(
+        e: &[(f64, f64, [f64; 2])],
+        from: usize,
+        below: f64,
+        hold: usize,
+    ) -> Option<usize> {
+        (from..e.len().saturating_sub(hold)).find(|&k| e[k..k + hold].iter().all(|x| x.1 < below))
+    }
+
     /// The line of `text` containing `needle`.
     pub fn line_with<'a>(text: &'a str, needle: &str) -> Option<&'a str> {
         text.lines().find(|l| l.contains(needle))

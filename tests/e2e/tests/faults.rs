@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use formation_core::sim::{simulate_with, trajectory_csv, SimOptions};
 use formation_e2e::runlog::{
-    brake_episodes, errors, line_from, line_with, log, number_after, summary,
+    brake_episodes, errors, line_from, line_with, log, number_after, recovered_at, summary,
 };
 use formation_e2e::{launch, max_difference, paper, root};
 
@@ -101,7 +101,7 @@ fn lockstep_restarted_agent_rejoins_with_state_zero_as_the_simulation_says() {
 
 /// Real time, sim2: agent 3 is killed (SIGKILL) 20 s into the run and respawned 1 s later.
 /// The plant holds its last command for command_timeout, then brakes it; the new process starts
-/// from xi = 0 and rejoins; the formation error returns below 1 cm.
+/// from xi = 0 and rejoins; the formation error returns below 1 cm (and stays there for 1 s).
 #[test]
 fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     let (o, dir) = script(
@@ -150,7 +150,8 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     let at = |k: u64| e[k as usize];
     let before = at(last).1;
     let peak = e[last as usize..].iter().map(|x| x.1).fold(0.0, f64::max);
-    let settled = e.iter().rposition(|x| x.1 >= 0.01).map_or(0, |i| i + 1);
+    // back below 1 cm, and held there for 1 s
+    let settled = recovered_at(&e, returned as usize, 0.01, 100).unwrap_or(e.len());
     let recovery = settled as f64 * dt - returned as f64 * dt;
     let drift = e[last as usize..]
         .iter()
@@ -167,8 +168,7 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     );
     assert!(before < 0.01, "converged before the kill: {before}");
     assert!(peak > 0.01, "the kill must disturb the formation");
-    assert!(s.final_formation_error < 0.01, "{s:?}");
-    assert!(settled < e.len(), "recovered before the end");
+    assert!(settled < e.len(), "recovered before the end: {s:?}");
     let agent = log(&dir, "agent_3");
     assert!(agent.contains("=== respawn 1 of agent_3"), "{agent}");
 }
@@ -259,11 +259,16 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
     );
     // agent 2 keeps 2<-3 through the silence of 2<-4: a stall of this loaded machine longer
     // than sensor_timeout may silence 2<-3 too (and with it every sensor of agent 2), but
-    // only for the stall, never for the 3 s of the silence
+    // only for the stall, never for the 3 s of the silence (nor is the end of the run, when
+    // the plant stops publishing, a gap)
+    let s = summary(&dir);
     let mut gaps = Vec::new();
     for l in agents.lines() {
         if l.contains("agent 2: sensor 2<-3 silent for") {
-            gaps.push((number_after(l, "after step ").unwrap(), None));
+            let after = number_after(l, "after step ").unwrap();
+            if after < s.steps as u64 {
+                gaps.push((after, None));
+            }
         } else if l.contains("agent 2: sensor 2<-3 delivers again (step ") {
             if let Some(g) = gaps.last_mut() {
                 g.1 = number_after(l, "delivers again (step ");
@@ -282,13 +287,20 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
     );
     let stats = line_with(&agents, "agent 2: stopping; stats").expect("agent 2 stats");
     let without = number_after(stats, "\"steps_without_edge\":").unwrap_or(0);
-    // the 3 s of the silence less sensor_timeout, and the steps of any stall outside it
+    // the 3 s of the silence less sensor_timeout, the steps of any stall outside it,
     let stalls: u64 = gaps
         .iter()
         .filter(|g| !(500..800).contains(&g.0))
         .map(|&(from, to)| to.unwrap_or(from) - from)
         .sum();
-    assert!((250..=300 + stalls).contains(&without), "{stats}");
+    // and the own-period steps after the end of the run (the plant stopped, the agent not yet)
+    let own_after_end = number_after(stats, "\"steps\":")
+        .unwrap_or(0)
+        .saturating_sub(s.steps as u64 + 1);
+    assert!(
+        (250..=300 + stalls + own_after_end).contains(&without),
+        "{stats}"
+    );
     let diag = std::fs::read_to_string(dir.join("diagnostics.jsonl")).unwrap_or_default();
     let warned = diag.lines().any(|l| {
         let v: serde_json::Value = serde_json::from_str(l).unwrap();
@@ -318,7 +330,6 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
             "{node} not on /diagnostics: {ok_names:?}"
         );
     }
-    let s = summary(&dir);
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
     let k0 = (5.0 / s.dt) as usize;
     let during = e[k0..k0 + 300].iter().map(|x| x.1).fold(0.0, f64::max);

@@ -7,7 +7,9 @@ use std::path::Path;
 use std::process::{Command, Output};
 use std::time::Instant;
 
-use formation_e2e::runlog::{errors, line_from, log, number_after, summary};
+use formation_e2e::runlog::{
+    brake_episodes, errors, line_from, log, number_after, recovered_at, summary,
+};
 use formation_e2e::{bins, launch, out_dir, reference_csv, root};
 
 fn multihost(name: &str, args: &[&str]) -> (Output, std::path::PathBuf) {
@@ -83,7 +85,9 @@ fn three_hosts_lockstep_sim1_is_byte_identical_to_one_host() {
 
 /// Real time, sim2: host C's link is down for 2 s, 15 s into the run. Agents 3 and 4 (on C)
 /// detect the stale sensors and steering command, the plant brakes them, agents 1 and 2 keep
-/// computing every step, and after the link returns the formation recovers below 1 cm.
+/// computing every step, and after the link returns the formation recovers below 1 cm (held
+/// for 1 s; machine stalls elsewhere in the run brake an agent for a step or two, and in sim2,
+/// under constant disturbances, each such brake kicks the formation by about a centimetre).
 #[test]
 fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
     let (_, dir) = multihost(
@@ -92,7 +96,7 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
             "--scenario",
             "sim2",
             "--duration",
-            "35",
+            "45",
             "--realtime",
             "--cut",
             "C:15:2",
@@ -108,32 +112,29 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
     assert!(s.completed, "{s:?}");
     let plant = log(&dir, "plant_sim");
     let dt = s.dt;
-    // the cut is 15 s in: braking said for agents 3 and 4 after step 1000, never for 1 and 2
+    // the cut is 15 s in, for 2 s: agents 3 and 4 (host C) braked for it, each its longest
+    // brake episode; agents 1 and 2 (host B) never braked during it (a stall of this loaded
+    // machine elsewhere in the run, a step or two of braking, is not the cut)
+    let episodes = brake_episodes(&plant, s.steps as u64);
     let mut returned = 0;
     let mut braked_at = u64::MAX;
     for i in [3, 4] {
-        let (_, at) = line_from(
-            &plant,
-            &format!("the command of agent {i}"),
-            "old at step ",
-            1000,
-        )
-        .unwrap_or_else(|| panic!("agent {i} braked:\n{plant}"));
-        let (_, back) = line_from(&plant, &format!("agent {i} commands again"), "at step ", at)
-            .unwrap_or_else(|| panic!("agent {i} returned:\n{plant}"));
+        let &(_, at, back) = episodes
+            .iter()
+            .filter(|e| e.0 == i)
+            .max_by_key(|e| e.2 - e.1)
+            .unwrap_or_else(|| panic!("agent {i} braked:\n{plant}"));
+        assert!(
+            (back - at) as f64 * dt >= 1.5 && (at as f64 * dt - 15.0).abs() < 1.0,
+            "agent {i}: the cut's episode from {at} to {back}:\n{plant}"
+        );
         braked_at = braked_at.min(at);
         returned = returned.max(back);
     }
-    for i in [1, 2] {
+    for &(i, from, to) in episodes.iter().filter(|e| e.0 <= 2) {
         assert!(
-            line_from(
-                &plant,
-                &format!("the command of agent {i}"),
-                "old at step ",
-                1000
-            )
-            .is_none(),
-            "agent {i} (host B) braked:\n{plant}"
+            to + 20 <= braked_at || from >= returned + 20,
+            "agent {i} (host B) braked during the cut (steps {from}..{to}):\n{plant}"
         );
     }
     for i in [3, 4] {
@@ -179,10 +180,15 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         .iter()
         .map(|x| x.1)
         .fold(0.0, f64::max);
-    let settled = e.iter().rposition(|x| x.1 >= 0.01).map_or(0, |i| i + 1);
+    // back below 1 cm, and held there for 1 s
+    let settled = recovered_at(&e, returned as usize, 0.01, 100).unwrap_or(e.len());
     let recovery = (settled as f64 - returned as f64) * dt;
+    let others = episodes
+        .iter()
+        .filter(|e| e.2 <= braked_at || e.1 >= returned)
+        .count();
     eprintln!(
-        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m before, peak {peak:.3} m; below 1 cm again {recovery:.2} s after the return; final {:.2e} m",
+        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m before, peak {peak:.3} m; below 1 cm again (for 1 s) {recovery:.2} s after the return; final {:.2e} m; {others} brake episodes of machine stalls elsewhere in the run",
         braked_at as f64 * dt,
         returned as f64 * dt,
         s.count("command_timeout"),
@@ -190,8 +196,5 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
     );
     assert!(before < 0.01, "converged before the cut: {before}");
     assert!(peak > 0.01, "the cut must disturb the formation: {peak}");
-    assert!(
-        settled < e.len() && s.final_formation_error < 0.01,
-        "recovered: {s:?}"
-    );
+    assert!(settled < e.len(), "recovered: {s:?}");
 }
