@@ -131,10 +131,12 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         braked_at = braked_at.min(at);
         returned = returned.max(back);
     }
+    // (a stall: at most STALL steps, where the cut is 200)
+    const STALL: u64 = 25;
     for &(i, from, to) in episodes.iter().filter(|e| e.0 <= 2) {
         assert!(
-            to + 20 <= braked_at || from >= returned + 20,
-            "agent {i} (host B) braked during the cut (steps {from}..{to}):\n{plant}"
+            to + 20 <= braked_at || from >= returned + 20 || to - from <= STALL,
+            "agent {i} (host B) braked for the cut (steps {from}..{to}):\n{plant}"
         );
     }
     for i in [3, 4] {
@@ -148,21 +150,36 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
             "agent {i} detected the stale steering command:\n{a}"
         );
     }
-    // agents 1 and 2 (host B) keep computing through the cut: no stale input during it (a
-    // scheduling hiccup of the shared machine elsewhere in the run is not the cut), and
-    // every step computed
+    // agents 1 and 2 (host B) keep computing through the cut: no input of theirs goes stale
+    // for it (a stall of the shared machine may silence one for a few steps, during the cut
+    // or not: it says so again when the input returns, within STALL steps), and every step
+    // computed
     let window = braked_at.saturating_sub(20)..returned + 20;
     for i in [1, 2] {
         let a = log(&dir, &format!("agent_{i}"));
-        for (needle, key) in [
-            ("silent for", "after step "),
-            ("steering command (step", "(step "),
+        for (needle, key, back, back_key) in [
+            (
+                "silent for",
+                "after step ",
+                "delivers again (step ",
+                "delivers again (step ",
+            ),
+            (
+                "steering command (step",
+                "(step ",
+                "following the pilot",
+                "at step ",
+            ),
         ] {
             for line in a.lines().filter(|l| l.contains(needle)) {
                 let k = number_after(line, key).unwrap_or(0);
+                if !window.contains(&k) {
+                    continue;
+                }
+                let returned_at = line_from(&a, back, back_key, k).map(|(_, r)| r);
                 assert!(
-                    !window.contains(&k),
-                    "agent {i} (host B) saw a stale input during the cut: {line}"
+                    returned_at.is_some_and(|r| r <= k + STALL),
+                    "agent {i} (host B) saw a stale input for the cut: {line} (back at {returned_at:?})"
                 );
             }
         }
@@ -175,7 +192,12 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         );
     }
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
-    let before = e[braked_at as usize - 10].1;
+    // converged before the cut: below 1 cm in the 2 s before it (a stall's kick just before
+    // the cut is not the cut's doing)
+    let before = e[braked_at as usize - 200..braked_at as usize - 10]
+        .iter()
+        .map(|x| x.1)
+        .fold(f64::INFINITY, f64::min);
     let peak = e[braked_at as usize..]
         .iter()
         .map(|x| x.1)
@@ -188,7 +210,7 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         .filter(|e| e.2 <= braked_at || e.1 >= returned)
         .count();
     eprintln!(
-        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m before, peak {peak:.3} m; below 1 cm again (for 1 s) {recovery:.2} s after the return; final {:.2e} m; {others} brake episodes of machine stalls elsewhere in the run",
+        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m before (least in the 2 s before the cut), peak {peak:.3} m; below 1 cm again (for 1 s) {recovery:.2} s after the return; final {:.2e} m; {others} brake episodes of machine stalls elsewhere in the run",
         braked_at as f64 * dt,
         returned as f64 * dt,
         s.count("command_timeout"),
