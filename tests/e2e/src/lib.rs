@@ -446,6 +446,33 @@ pub mod runlog {
             .collect()
     }
 
+    /// The longest a stall of this 2-core VM silences an input or brakes an agent, in steps of
+    /// the 100 Hz loop (measured: 60-80 ms; README, "Machine stalls"). Every injected fault
+    /// of the real-time tests lasts far longer (1-3 s).
+    pub const STALL_STEPS: u64 = 25;
+
+    /// The silences of sensor `edge` (`"2<-3"`) in an agent_node log: (the last step before
+    /// it, the step it delivers again, `None` if it never does). A silence that starts at or
+    /// after `last_step` is the end of the run (the plant stopped) and is left out.
+    pub fn sensor_gaps(agent_log: &str, edge: &str, last_step: u64) -> Vec<(u64, Option<u64>)> {
+        let silent = format!("sensor {edge} silent for");
+        let back = format!("sensor {edge} delivers again (step ");
+        let mut gaps = Vec::new();
+        for l in agent_log.lines() {
+            if l.contains(&silent) {
+                if let Some(after) = number_after(l, "after step ") {
+                    gaps.push((after, None));
+                }
+            } else if l.contains(&back) {
+                if let Some(g) = gaps.last_mut().filter(|g| g.1.is_none()) {
+                    g.1 = number_after(l, &back);
+                }
+            }
+        }
+        gaps.retain(|g| g.0 < last_step);
+        gaps
+    }
+
     /// The first step at or after `from` from which the formation error of [`errors`] stays
     /// below `below` (m) for `hold` steps: when a formation has recovered from a fault. A
     /// later, unrelated disturbance (a stall of the loaded machine braking an agent for a

@@ -9,7 +9,8 @@ use std::time::Instant;
 
 use formation_core::sim::{simulate_with, trajectory_csv, SimOptions};
 use formation_e2e::runlog::{
-    brake_episodes, errors, line_from, line_with, log, number_after, recovered_at, summary,
+    brake_episodes, errors, line_from, line_with, log, number_after, recovered_at, sensor_gaps,
+    summary, STALL_STEPS,
 };
 use formation_e2e::{launch, max_difference, paper, root};
 
@@ -262,22 +263,10 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
     // only for the stall, never for the 3 s of the silence (nor is the end of the run, when
     // the plant stops publishing, a gap)
     let s = summary(&dir);
-    let mut gaps = Vec::new();
-    for l in agents.lines() {
-        if l.contains("agent 2: sensor 2<-3 silent for") {
-            let after = number_after(l, "after step ").unwrap();
-            if after < s.steps as u64 {
-                gaps.push((after, None));
-            }
-        } else if l.contains("agent 2: sensor 2<-3 delivers again (step ") {
-            if let Some(g) = gaps.last_mut() {
-                g.1 = number_after(l, "delivers again (step ");
-            }
-        }
-    }
+    let gaps = sensor_gaps(&agents, "2<-3", s.steps as u64);
     assert!(
         gaps.iter()
-            .all(|&(from, to)| to.is_some_and(|to| to <= from + 25)),
+            .all(|&(from, to)| to.is_some_and(|to| to <= from + STALL_STEPS)),
         "agent 2 keeps 2<-3 but for stalls of at most 0.25 s: silent (after step, back at step) {gaps:?}"
     );
     assert!(

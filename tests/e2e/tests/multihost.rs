@@ -8,7 +8,8 @@ use std::process::{Command, Output};
 use std::time::Instant;
 
 use formation_e2e::runlog::{
-    brake_episodes, errors, line_from, log, number_after, recovered_at, summary,
+    brake_episodes, errors, line_from, log, number_after, recovered_at, sensor_gaps, summary,
+    STALL_STEPS,
 };
 use formation_e2e::{bins, launch, out_dir, reference_csv, root};
 
@@ -131,11 +132,10 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         braked_at = braked_at.min(at);
         returned = returned.max(back);
     }
-    // (a stall: at most STALL steps, where the cut is 200)
-    const STALL: u64 = 25;
+    // (a stall: at most STALL_STEPS steps, where the cut is 200)
     for &(i, from, to) in episodes.iter().filter(|e| e.0 <= 2) {
         assert!(
-            to + 20 <= braked_at || from >= returned + 20 || to - from <= STALL,
+            to + 20 <= braked_at || from >= returned + 20 || to - from <= STALL_STEPS,
             "agent {i} (host B) braked for the cut (steps {from}..{to}):\n{plant}"
         );
     }
@@ -152,34 +152,31 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
     }
     // agents 1 and 2 (host B) keep computing through the cut: no input of theirs goes stale
     // for it (a stall of the shared machine may silence one for a few steps, during the cut
-    // or not: it says so again when the input returns, within STALL steps), and every step
+    // or not: it says so again when the input returns, within STALL_STEPS), and every step
     // computed
     let window = braked_at.saturating_sub(20)..returned + 20;
     for i in [1, 2] {
         let a = log(&dir, &format!("agent_{i}"));
-        for (needle, key, back, back_key) in [
-            (
-                "silent for",
-                "after step ",
-                "delivers again (step ",
-                "delivers again (step ",
-            ),
-            (
-                "steering command (step",
-                "(step ",
-                "following the pilot",
-                "at step ",
-            ),
-        ] {
-            for line in a.lines().filter(|l| l.contains(needle)) {
-                let k = number_after(line, key).unwrap_or(0);
-                if !window.contains(&k) {
-                    continue;
-                }
-                let returned_at = line_from(&a, back, back_key, k).map(|(_, r)| r);
+        let edges: std::collections::BTreeSet<&str> = a
+            .lines()
+            .filter_map(|l| l.split_once(": sensor ")?.1.split_once(" silent for"))
+            .map(|(edge, _)| edge)
+            .collect();
+        for edge in edges {
+            for (after, back) in sensor_gaps(&a, edge, s.steps as u64) {
                 assert!(
-                    returned_at.is_some_and(|r| r <= k + STALL),
-                    "agent {i} (host B) saw a stale input for the cut: {line} (back at {returned_at:?})"
+                    !window.contains(&after) || back.is_some_and(|b| b <= after + STALL_STEPS),
+                    "agent {i} (host B): sensor {edge} silent for the cut: after step {after}, back at {back:?}"
+                );
+            }
+        }
+        for line in a.lines().filter(|l| l.contains("steering command (step")) {
+            let k = number_after(line, "(step ").unwrap_or(0);
+            if window.contains(&k) {
+                let back = line_from(&a, "following the pilot", "at step ", k).map(|(_, r)| r);
+                assert!(
+                    back.is_some_and(|r| r <= k + STALL_STEPS),
+                    "agent {i} (host B): the steering command stale for the cut: {line} (back at {back:?})"
                 );
             }
         }
