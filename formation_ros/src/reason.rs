@@ -63,6 +63,9 @@ reasons! {
     SensorTimeout => "sensor_timeout", Warn;
     /// A silent edge that delivered again (counted once per return).
     SensorRecovered => "sensor_recovered", Info;
+    /// Real time: the sensors returned at a step behind the agent's own period (the plant had
+    /// stalled): the agent follows the plant's steps again, its command stamps go back once.
+    OwnPeriodRewound => "own_period_rewound", Info;
     /// A step computed with at least one edge dropped.
     StepWithoutEdge => "steps_without_edge", Warn;
     /// An input set of a step discarded because too many were pending.

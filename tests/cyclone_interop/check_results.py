@@ -14,7 +14,7 @@ import json
 import re
 import math
 import sys
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from cyclone_check import formation_blocks, read_formation  # noqa: E402
@@ -85,6 +85,37 @@ def weights(config):
     return {(i, j): rows[i - 1][j - 1] for i, j in read_formation(config)[0]}
 
 
+def own_period_rewinds(out_dir):
+    """{agent: [(step K, the own period's last step L)]}: where the agent's log says its
+    sensors returned at K, behind its own period's step L (agent.rs, Reason::OwnPeriodRewound)."""
+    rewinds = defaultdict(list)
+    pat = re.compile(r"agent (\d+): sensor \S+ returned at step (\d+), behind the own "
+                     r"period's step (\d+)")
+    for f in sorted(glob.glob(f"{out_dir}/run/logs/agent*.log")):
+        for line in open(f, errors="replace"):
+            m = pat.search(line)
+            if m:
+                rewinds[int(m.group(1))].append((int(m.group(2)), int(m.group(3))))
+    return rewinds
+
+
+def plant_commands(path, n, dof):
+    """{agent: [(stamp ns, u)]}: every /agent_<i>/cmd_accel plant_sim received, from its MCAP
+    (the CDR bytes it took from DDS), decoded by mcap-ros2-support from the recorded schema."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    got = {i: [] for i in range(1, n + 1)}
+    topics = {f"/agent_{i}/cmd_accel": i for i in range(1, n + 1)}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=list(topics)):
+            st = msg.header.stamp
+            u = msg.accel.linear
+            got[topics[channel.topic]].append(
+                (st.sec * 1_000_000_000 + st.nanosec, tuple([u.x, u.y, u.z][:dof])))
+    return got
+
+
 def finite(*vs):
     return all(math.isfinite(x) for v in vs for x in v)
 
@@ -138,14 +169,26 @@ def observed(d, config):
             "Cyclone discovered one writer on every topic, announced with the ROS 2 DDS type "
             "name")
 
-    # stamps: on the grid, non-decreasing (the warm-up repeats step 0), world frame
+    # stamps: on the grid, non-decreasing (the warm-up repeats step 0), world frame. An
+    # agent's cmd_accel goes back once where its sensors returned behind its own period (the
+    # plant stalled; the agent follows the plant's steps again and says so on its log): there
+    # only, from a stamp no later than the own period's last step L to one no earlier than the
+    # step K it names (the same step again when L = K: the plant was just one step late) (K itself, unless Cyclone missed that sample: seen once, for the command
+    # published as the stalled plant's acknowledgements came in; its own work).
+    rewinds = own_period_rewinds(out_dir)
+    v.figure("own_period_rewinds", {i: r for i, r in rewinds.items() if r})
     bad_stamp = bad_frame = non_finite = 0
     for t, ss in by_topic.items():
         if t in ("/rosout", "/formation/markers", "/tf"):
             continue  # checked below: no header of their own / stamps every 10th or 5th step
+        cm = re.fullmatch(r"/agent_(\d+)/cmd_accel", t)
+        back = rewinds.get(int(cm.group(1)), []) if cm else []
         prev = -1
         for s in ss:
-            if s["ns"] % DT_NS or s["ns"] < prev or (s["ns"] == prev and s["ns"] != 0):
+            k, kp = s["ns"] // DT_NS, prev // DT_NS
+            rewound = any(r <= k <= kp <= last for r, last in back)
+            if s["ns"] % DT_NS or (s["ns"] < prev and not rewound) \
+                    or (s["ns"] == prev and s["ns"] != 0 and not rewound):
                 bad_stamp += 1
             prev = s["ns"]
             if t != "/clock" and s["frame"] != "world":
@@ -283,7 +326,9 @@ def observed(d, config):
     for f in glob.glob(f"{out_dir}/run/logs/agent*.log"):
         for line in open(f, errors="replace"):
             m = re.search(r"silent for .* after step (\d+)", line)
-            if m and "every sensor is silent" in "".join(open(f, errors="replace")):
+            # (the plant's end leaves every sensor silent too: not a stall)
+            if m and int(m.group(1)) < plant["steps"] - 5 \
+                    and "every sensor is silent" in "".join(open(f, errors="replace")):
                 stall = int(m.group(1)) if stall is None else min(stall, int(m.group(1)))
     if stall is not None:
         print(f"    every sensor of an agent timed out after step {stall} (a stall of the machine): "
@@ -305,18 +350,34 @@ def observed(d, config):
     v.check(full > 0 and consistent >= 0.9 * full,
             f"sum gamma_i u_i = f^F of the held steering command to 1e-9 at {consistent} of "
             f"{full} steps with all {n} commands decoded (>= 90%)")
-    # the commands the plant applied are the ones Cyclone decoded (zero-order hold: stamp t_k
-    # applied at a step >= k)
-    applied = total = 0
-    for k, u in cmds.items():
-        for i, ui in u.items():
+    # the commands Cyclone decoded are the ones plant_sim received (its run.mcap holds every
+    # cmd_accel it took from DDS, as the CDR bytes, decoded here by mcap-ros2-support): both
+    # readers are reliable, so each decoded (stamp, u) is found among the plant's, bit for bit
+    # (but for the commands stamped from the plant's last step on: it stops there).
+    # (What the plant then applies, zero-order hold or brake, is plant_sim's own business,
+    # tested in formation_ros and the e2e runs; a stall changes it, not this.)
+    received = plant_commands(f"{out_dir}/run/run.mcap", n, dof)
+    found = total = differ = 0
+    for i in range(1, n + 1):
+        decoded = [(s["ns"], tuple(s["linear"][:dof])) for s in by_topic[f"/agent_{i}/cmd_accel"]]
+        once = {ns for ns, c in Counter(ns for ns, _ in decoded).items() if c == 1}
+        by_stamp = defaultdict(set)
+        for ns, u in received[i]:
+            by_stamp[ns].add(u)
+        for ns, u in decoded:
+            if ns >= plant["steps"] * DT_NS:
+                continue  # the plant's last step, or the own period's after it: it had stopped
             total += 1
-            if any(rows.get((j, i), (None, None, None))[2] == ui[:dof] for j in range(k, k + 6)):
-                applied += 1
-    v.figure("cmd_accel_found_applied_in_csv", [applied, total])
-    v.check(total > 0 and applied >= 0.9 * total,
-            f"{applied} of {total} decoded cmd_accel equal, bit for bit, a command plant_sim "
-            f"applied within 5 steps (>= 90%)")
+            if u in by_stamp.get(ns, ()):
+                found += 1
+            elif ns in once and ns in by_stamp and len(by_stamp[ns]) == 1:
+                differ += 1
+    v.figure("cmd_accel_found_received_by_plant", [found, total])
+    v.figure("cmd_accel_received_by_plant", sum(len(r) for r in received.values()))
+    v.check(total > 0 and differ == 0 and found >= 0.95 * total,
+            f"{found} of {total} decoded cmd_accel are, bit for bit, a command plant_sim received "
+            f"with the same stamp (>= 95%; {differ} with the stamp of a received one and other "
+            f"values)")
     return v
 
 

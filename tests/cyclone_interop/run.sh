@@ -14,7 +14,8 @@
 # (tests/e2e/run.sh --netns: root, `unshare -n`, only lo, multicast on it), Cyclone bound to lo.
 #
 #   tests/cyclone_interop/run.sh     creates target/venv-cyclone (pip: cyclonedds, venv.sh) when
-#                                    missing, builds the nodes, runs both checks; outputs and
+#                                    missing (with mcap, mcap-ros2-support for check 1's read of
+#                                    plant_sim's run.mcap), builds the nodes, runs both checks; outputs and
 #                                    logs in target/cyclone-interop/; exit status is the verdict
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -30,7 +31,8 @@ STEER_SECONDS=12 # simulated length of check 2 (dominant formation pole -0.62 1/
 die() { echo "cyclone_interop: $*" >&2; echo "cyclone_interop: 0 passed, 1 failed"; exit 1; }
 
 if [ "${1:-}" != --inside ]; then
-    cyclone_venv "$VENV" || die "setting up the venv $VENV failed"
+    # check 1 reads plant_sim's run.mcap with the readers (and pins) of tests/mcap_check
+    cyclone_venv "$VENV" mcap==1.6.0 mcap-ros2-support==0.6.0 || die "setting up the venv $VENV failed"
     if [ -z "${FORMATION_BIN_DIR:-}" ]; then
         (cd "$ROOT" && OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim) \
             || die "building the nodes failed"

@@ -14,10 +14,14 @@
 //! policies (ARCHITECTURE.md, "Fault policies"):
 //! * an edge i<-j whose last sample arrived more than `sensor_timeout` ago is *silent*: its
 //!   term is left out of eta_p,i (alpha_ij treated as 0) until a sample arrives again; with
-//!   every edge silent the controller keeps running on its own period with eta_p,i = 0;
-//!   when the sensors return behind the own period's last step (by at most
-//!   [`MAX_AHEAD_S`]: the plant stalled briefly), their samples up to that step are late, so
-//!   no step is published or integrated twice;
+//!   every edge silent the controller keeps running on its own period with eta_p,i = 0,
+//!   numbering its steps on from the last one computed. When a sensor returns, the agent
+//!   follows the plant's steps again from that sample's step, wherever the own period got
+//!   to: the plant's steps are the time base. If the own period had run *ahead* of them (the
+//!   plant stalled while the agent ran on), its commands answered steps the plant had not
+//!   published (the plant drops those), and the agent's `cmd_accel` stamps go back once, to
+//!   the plant's step ([`Reason::OwnPeriodRewound`], said on the log): a plant stall of T
+//!   costs the formation T, not 2T of braked commands;
 //! * a steering command older than `steering_timeout` (by stamps: measured step minus steering
 //!   step, times dt) is replaced by f^F = 0, tau^F = 0, omega^F = 0 and the last q^F, said once
 //!   on the log; the fresh commands are followed again as soon as they come.
@@ -165,10 +169,6 @@ pub struct AgentMachine {
     last_input: Option<f64>,
     /// Real time, every edge silent: the next own tick and its step.
     own_tick: Option<(f64, u64)>,
-    /// Real time: the own period had computed and published up to this step when the sensors
-    /// returned a few steps behind it; their samples up to it are late (a second command and a
-    /// second state update for a period already computed), not a new stream.
-    own_ahead: Option<u64>,
     /// Real time: the timeouts are armed once a step k >= 1 was computed from measurements
     /// (before that, the plant is still warming up on step 0): the time it happened.
     armed: Option<f64>,
@@ -208,7 +208,6 @@ impl AgentMachine {
             first_input: None,
             last_input: None,
             own_tick: None,
-            own_ahead: None,
             armed: None,
             last_compute: None,
             steps: 0,
@@ -389,16 +388,18 @@ impl AgentMachine {
         if self.edges[e].silent {
             self.edges[e].silent = false;
             if self.own_tick.take().is_some() {
-                // the own period's step numbers may have run ahead of the plant's: a few steps
-                // (the plant stalled briefly, as a loaded machine does) and the plant's
-                // samples up to the last own step are late; further (the plant restarted, or
-                // stalled for long) and the agent follows the stream again from here
+                // the plant's steps are the time base: follow them again from this sample,
+                // whether the own period ran behind them (the sensors were cut, the plant ran
+                // on) or ahead of them (the plant stalled: the own period answered steps it
+                // never published, and waiting for it to catch up would leave it without a
+                // command, braked, for as long again)
                 self.next = None;
-                if let Some((l, _)) = self.last_output {
-                    if l >= k && ((l - k) as f64) * self.clock.dt() <= MAX_AHEAD_S {
-                        self.next = Some(l + 1);
-                        self.own_ahead = Some(l);
-                    }
+                self.pending.clear();
+                if let Some((l, _)) = self.last_output.filter(|(l, _)| *l >= k) {
+                    self.counters.bump(Reason::OwnPeriodRewound);
+                    out.push(Action::info(format!(
+                        "agent {i}: sensor {i}<-{j} returned at step {k}, behind the own period's step {l} (the plant stalled): following the plant's steps again from step {k}"
+                    )));
                 }
             }
             self.counters.bump(Reason::SensorRecovered);
@@ -419,10 +420,6 @@ impl AgentMachine {
                         )));
                     }
                 }
-                return;
-            }
-            if self.own_ahead.is_some_and(|l| k <= l) {
-                self.counters.bump(Reason::MeasurementLate);
                 return;
             }
             let stalled = self
@@ -840,7 +837,6 @@ impl AgentMachine {
                 self.steps += 1;
                 self.last_output = Some((k, u));
                 if self.rules.realtime && !m.is_empty() {
-                    self.own_ahead = None;
                     self.last_compute = Some((k, self.last_input.unwrap_or(0.0)));
                     if k >= 1 && self.armed.is_none() {
                         self.armed = self.last_input;
@@ -1229,12 +1225,13 @@ mod tests {
         assert_eq!(m.silent_edges(), vec![2, 3]);
     }
 
-    /// The plant stalls for 0.1 s (a loaded machine): the agent runs on its own period, then
-    /// the plant's samples return for steps the own period already published. They are late:
-    /// no second command for a step (stamps strictly increase, as the Cyclone check requires)
-    /// and no second state update for a period; the next step is computed from them.
+    /// The plant stalls for 0.1 s (a loaded machine): the agent runs on its own period, ahead
+    /// of the plant's steps; when the plant's samples return (for steps the own period already
+    /// answered), the agent follows the plant's steps again at once: the stamps go back once,
+    /// to the returning step, and every step from there is computed from the measurements (no
+    /// dead time in which the plant would brake the agent), said and counted once.
     #[test]
-    fn sensors_back_behind_the_own_period_give_no_second_command_for_a_step() {
+    fn sensors_back_behind_the_own_period_follow_the_plant_steps_at_once() {
         let mut m = machine(true);
         let mut p = Vec::new();
         p.extend(published(&feed(&mut m, 0.0, vec![steer(0, 0.25)])));
@@ -1256,25 +1253,38 @@ mod tests {
         }
         let own_last = p.last().unwrap().0;
         assert!(own_last > 21, "the own period ran: {p:?}");
-        let state_before = m.state().clone();
-        // the plant resumes where it stalled: steps 21.. arrive, late for the own period
+        // the plant resumes where it stalled: steps 21.. arrive, behind the own period
+        let mut logs = Vec::new();
         for k in 21..=own_last + 3 {
-            p.extend(published(&feed(
+            let state = m.state().clone();
+            let out = feed(
                 &mut m,
-                0.3 + (k - 21) as f64 * 1e-4,
+                0.3 + (k - 21) as f64 * DT,
                 vec![steer(k - 1, 0.25), meas(1, k, 0.1), meas(2, k, 0.2)],
-            )));
-            if k <= own_last {
-                assert_eq!(m.state(), &state_before, "no state update for step {k}");
-            }
+            );
+            logs.extend(out.iter().filter_map(|a| match a {
+                Action::Log { text, .. } => Some(text.clone()),
+                _ => None,
+            }));
+            let now: Vec<u64> = published(&out).iter().map(|x| x.0).collect();
+            assert_eq!(now, vec![k], "step {k} answered at once, once");
+            assert_ne!(m.state(), &state, "the state is updated at step {k}");
         }
         let steps: Vec<u64> = p.iter().map(|x| x.0).collect();
         assert!(
             steps.windows(2).all(|w| w[1] > w[0]),
-            "every step published once, in order: {steps:?}"
+            "in order up to the stall: {steps:?}"
         );
-        assert_eq!(*steps.last().unwrap(), own_last + 3, "{steps:?}");
-        assert!(m.counters().get(Reason::MeasurementLate) >= 2);
+        assert_eq!(m.counters().get(Reason::OwnPeriodRewound), 1);
+        // edge 2's sample of step 21 comes after edge 1's, which answered the step alone
+        assert_eq!(m.counters().get(Reason::MeasurementLate), 1);
+        assert_eq!(
+            logs.iter()
+                .filter(|l| l.contains(&format!("behind the own period's step {own_last}")))
+                .count(),
+            1,
+            "{logs:?}"
+        );
     }
 
     /// The pilot stops: after steering_timeout the agent uses f^F = 0 with the last q^F, says
