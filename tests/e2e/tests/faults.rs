@@ -1,6 +1,6 @@
 //! Fault injection over DDS (ARCHITECTURE.md, "Fault policies"): a restarted agent in lockstep
-//! and in real time, a pilot outage, a silent sensor, a second steering publisher, delayed
-//! commands. Every run is inside a private network namespace (`tests/e2e/run.sh --netns`), the
+//! and in real time, a stopped plant, a pilot outage, a silent sensor, a second steering
+//! publisher, delayed commands. Every run is inside a private network namespace (`tests/e2e/run.sh --netns`), the
 //! nodes restricted to loopback by the launch script. The rules themselves are unit-tested in
 //! `formation_ros::machine` with a simulated clock; these runs show them end to end. Measured
 //! figures (recovery times, drifts) are printed (`--nocapture`).
@@ -172,6 +172,89 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     assert!(settled < e.len(), "recovered before the end: {s:?}");
     let agent = log(&dir, "agent_3");
     assert!(agent.contains("=== respawn 1 of agent_3"), "{agent}");
+}
+
+/// Real time, sim2: plant_sim is stopped (SIGSTOP) for 0.7 s 20 s into the run, as a loaded
+/// machine or a debugger stalls one process, and continued. Two things must hold afterwards:
+/// the plant's DDS participant lives on (its event loop used to end on the EINTR that
+/// epoll_wait returns after a stop, vendor/README.md patch 7: the plant then stepped on deaf
+/// and mute, every agent braked to the end), and every agent, whose own period ran ~70 steps
+/// ahead of the stopped plant, follows the plant's steps again at once (before, it waited for
+/// the plant to catch up and was braked for as long as the stop). The formation recovers.
+#[test]
+fn realtime_stopped_plant_is_followed_again_at_once() {
+    let (o, dir) = script(
+        "stopped_plant",
+        "$SCRIPT --scenario sim2 --duration 30 --realtime --out $OUT & L=$!; \
+         wait_stepping || exit 9; sleep 20; P=$(pid_of plant_sim); kill -STOP $P; sleep 0.7; kill -CONT $P; wait $L",
+    );
+    let plant = log(&dir, "plant_sim");
+    assert!(
+        o.status.success(),
+        "{}\n{plant}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = summary(&dir);
+    assert!(s.completed, "{s:?}");
+    let dt = s.dt;
+    let mut resumed = Vec::new();
+    for i in 1..=4 {
+        let agent = log(&dir, &format!("agent_{i}"));
+        // every rewind the agent logged (a stall of the loaded machine may add a short one):
+        // the stop's is the one furthest behind the own period
+        let rewinds: Vec<(u64, u64)> = agent
+            .lines()
+            .filter(|l| l.contains("behind the own period's step"))
+            .filter_map(|l| {
+                Some((
+                    number_after(l, "returned at step ")?,
+                    number_after(l, "behind the own period's step ")?,
+                ))
+            })
+            .collect();
+        let &(k, own) = rewinds
+            .iter()
+            .max_by_key(|(k, own)| own - k)
+            .unwrap_or_else(|| {
+                panic!("agent {i} said where it followed the plant again:\n{agent}")
+            });
+        // the own period ran on for the stop (0.7 s = 70 steps; at least 30 on a loaded machine)
+        assert!(own >= k + 30, "agent {i}: {rewinds:?}");
+        assert!(
+            agent.contains(&format!("\"own_period_rewound\":{}", rewinds.len())),
+            "agent {i} counted each rewind: {agent}"
+        );
+        resumed.push(k);
+    }
+    let k = *resumed.iter().min().unwrap();
+    // the plant commands every agent again within a stall's few steps of its return: no brake
+    // episode longer than that, and none that ends after the run (a deaf plant brakes to the end)
+    let episodes = brake_episodes(&plant, s.steps as u64);
+    assert_eq!(
+        s.count("command_timeout"),
+        episodes.iter().map(|&(_, from, to)| to - from).sum::<u64>(),
+        "{episodes:?}"
+    );
+    assert!(
+        episodes
+            .iter()
+            .all(|&(_, from, to)| to - from <= STALL_STEPS),
+        "every brake episode is stall-length: {episodes:?}"
+    );
+    let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
+    let before = e[k as usize - 50..k as usize]
+        .iter()
+        .map(|x| x.1)
+        .fold(f64::INFINITY, f64::min);
+    let peak = e[k as usize..].iter().map(|x| x.1).fold(0.0, f64::max);
+    let settled = recovered_at(&e, k as usize, 0.01, 100);
+    eprintln!(
+        "e2e stopped plant: resumed at step {k} (t = {:.2} s), agents followed again at steps {resumed:?}; brake episodes {episodes:?}; formation error {before:.2e} m before, peak {peak:.3e} m after, below 1 cm for 1 s from {:?} s",
+        k as f64 * dt,
+        settled.map(|x| x as f64 * dt)
+    );
+    assert!(before < 0.01, "converged before the stop: {before}");
+    assert!(settled.is_some(), "recovered before the end");
 }
 
 /// Real time, sim2: the pilot is killed at t = 5 s and respawned 3 s later. The agents notice
