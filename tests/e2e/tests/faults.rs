@@ -149,7 +149,14 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     let others: Vec<_> = episodes.iter().filter(|e| **e != kill).collect();
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
     let at = |k: u64| e[k as usize];
-    let before = at(last).1;
+    // converged before the kill: below 1 cm at some step of the 10 s before it (a stall's
+    // brake just before the kill, logged as its own episode, kicks sim2's formation by a few
+    // cm that decay with the dominant pole's 1.6 s: the error at the kill itself may be that)
+    let before = e[last as usize - 1000..last as usize]
+        .iter()
+        .map(|x| x.1)
+        .fold(f64::INFINITY, f64::min);
+    let at_kill = at(last).1;
     let peak = e[last as usize..].iter().map(|x| x.1).fold(0.0, f64::max);
     // back below 1 cm, and held there for 1 s
     let settled = recovered_at(&e, returned as usize, 0.01, 100).unwrap_or(e.len());
@@ -159,7 +166,7 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
         .map(|x| (x.2[0] - at(last).2[0]).hypot(x.2[1] - at(last).2[1]))
         .fold(0.0, f64::max);
     eprintln!(
-        "e2e kill realtime: last command of agent 3 at t = {:.2} s, braked from {:.2} s, commands again at {:.2} s (outage {:.2} s, {braked} braked agent-steps in all, other episodes (agent, from, to) {others:?}); formation error {before:.2e} m before, peak {peak:.3} m after; below 1 cm again {recovery:.2} s after the return (t = {:.2} s); steering point moved {drift:.3} m at most, final steering point error {:.3e} m",
+        "e2e kill realtime: last command of agent 3 at t = {:.2} s, braked from {:.2} s, commands again at {:.2} s (outage {:.2} s, {braked} braked agent-steps in all, other episodes (agent, from, to) {others:?}); formation error {before:.2e} m at least in the 10 s before, {at_kill:.2e} m at the kill, peak {peak:.3} m after; below 1 cm again {recovery:.2} s after the return (t = {:.2} s); steering point moved {drift:.3} m at most, final steering point error {:.3e} m",
         last as f64 * dt,
         braked_at as f64 * dt,
         returned as f64 * dt,
@@ -168,7 +175,10 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
         s.final_steering_point_error
     );
     assert!(before < 0.01, "converged before the kill: {before}");
-    assert!(peak > 0.01, "the kill must disturb the formation");
+    assert!(
+        peak > 0.01 && peak > 10.0 * at_kill,
+        "the kill must disturb the formation: {at_kill} -> {peak}"
+    );
     assert!(settled < e.len(), "recovered before the end: {s:?}");
     let agent = log(&dir, "agent_3");
     assert!(agent.contains("=== respawn 1 of agent_3"), "{agent}");
@@ -242,7 +252,9 @@ fn realtime_stopped_plant_is_followed_again_at_once() {
         "every brake episode is stall-length: {episodes:?}"
     );
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
-    let before = e[k as usize - 50..k as usize]
+    // converged before the stop: below 1 cm at some step of the 10 s before it (as for the
+    // kill above, a stall's brake shortly before may have kicked it by a few cm since)
+    let before = e[k as usize - 1000..k as usize]
         .iter()
         .map(|x| x.1)
         .fold(f64::INFINITY, f64::min);
