@@ -189,9 +189,12 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         );
     }
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
-    // converged before the cut: below 1 cm in the 2 s before it (a stall's kick just before
-    // the cut is not the cut's doing)
-    let before = e[braked_at as usize - 200..braked_at as usize - 10]
+    // converged before the cut: below 1 cm at some step of the 10 s before it (a stall's brake
+    // shortly before the cut, logged as its own episode, kicks sim2's formation by a few cm
+    // that decay with the dominant pole's 1.6 s: the CI run on 43def04 was 1.2 cm off in all
+    // of the last 2 s); the cut's peak must dwarf the error it met
+    let at_cut = e[braked_at as usize - 10].1;
+    let before = e[(braked_at as usize).saturating_sub(1000)..braked_at as usize - 10]
         .iter()
         .map(|x| x.1)
         .fold(f64::INFINITY, f64::min);
@@ -207,13 +210,16 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
         .filter(|e| e.2 <= braked_at || e.1 >= returned)
         .count();
     eprintln!(
-        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m before (least in the 2 s before the cut), peak {peak:.3} m; below 1 cm again (for 1 s) {recovery:.2} s after the return; final {:.2e} m; {others} brake episodes of machine stalls elsewhere in the run",
+        "e2e multihost link cut: host C braked from t = {:.2} s to {:.2} s ({} braked agent-steps); formation error {before:.2e} m at least in the 10 s before the cut, {at_cut:.2e} m at it, peak {peak:.3} m; below 1 cm again (for 1 s) {recovery:.2} s after the return; final {:.2e} m; {others} brake episodes of machine stalls elsewhere in the run",
         braked_at as f64 * dt,
         returned as f64 * dt,
         s.count("command_timeout"),
         s.final_formation_error
     );
     assert!(before < 0.01, "converged before the cut: {before}");
-    assert!(peak > 0.01, "the cut must disturb the formation: {peak}");
+    assert!(
+        peak > 0.01 && peak > 10.0 * at_cut,
+        "the cut must disturb the formation: {at_cut} -> {peak}"
+    );
     assert!(settled < e.len(), "recovered: {s:?}");
 }
