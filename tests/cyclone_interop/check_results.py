@@ -173,8 +173,11 @@ def observed(d, config):
     # agent's cmd_accel goes back once where its sensors returned behind its own period (the
     # plant stalled; the agent follows the plant's steps again and says so on its log): there
     # only, from a stamp no later than the own period's last step L to one no earlier than the
-    # step K it names (the same step again when L = K: the plant was just one step late) (K itself, unless Cyclone missed that sample: seen once, for the command
-    # published as the stalled plant's acknowledgements came in; its own work).
+    # step K it names: K itself, or K again when L = K (the plant was one step late), or a
+    # little after K when Cyclone missed K's sample (seen in 1 of 3 runs with plant_sim stopped
+    # for 0.7 s, the first command after the return of all four agents at once: this observer
+    # takes its keep-last-5 readers every 50 ms, and a late take at the busy moment of the
+    # plant's return loses the oldest; most likely that, not verified on the wire).
     rewinds = own_period_rewinds(out_dir)
     v.figure("own_period_rewinds", {i: r for i, r in rewinds.items() if r})
     bad_stamp = bad_frame = non_finite = 0
