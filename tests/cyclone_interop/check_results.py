@@ -327,11 +327,12 @@ def observed(d, config):
     # checked on the steps before the first such stall (all of them in a clean run).
     stall = None
     for f in glob.glob(f"{out_dir}/run/logs/agent*.log"):
-        for line in open(f, errors="replace"):
-            m = re.search(r"silent for .* after step (\d+)", line)
+        text = open(f, errors="replace").read()
+        if "every sensor is silent" not in text:
+            continue
+        for m in re.finditer(r"silent for .* after step (\d+)", text):
             # (the plant's end leaves every sensor silent too: not a stall)
-            if m and int(m.group(1)) < plant["steps"] - 5 \
-                    and "every sensor is silent" in "".join(open(f, errors="replace")):
+            if int(m.group(1)) < plant["steps"] - 5:
                 stall = int(m.group(1)) if stall is None else min(stall, int(m.group(1)))
     if stall is not None:
         print(f"    every sensor of an agent timed out after step {stall} (a stall of the machine): "

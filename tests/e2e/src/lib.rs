@@ -446,6 +446,30 @@ pub mod runlog {
             .collect()
     }
 
+    /// [`brake_episodes`] of a real-time run, checked to add up to the plant's `command_timeout`
+    /// counter: every braked agent-step is in one of them (panics naming them otherwise).
+    pub fn accounted_brake_episodes(plant_log: &str, s: &RunSummary) -> Vec<(u64, u64, u64)> {
+        let episodes = brake_episodes(plant_log, s.steps as u64);
+        let total: u64 = episodes.iter().map(|&(_, from, to)| to - from).sum();
+        assert_eq!(
+            s.count("command_timeout"),
+            total,
+            "the plant's command_timeout counter against the logged brake episodes {episodes:?}"
+        );
+        episodes
+    }
+
+    /// The least formation error of [`errors`] in the `window` steps before step `k`: "converged
+    /// before a fault" is this below a bound. Not the error at the fault itself: a stall's
+    /// brake shortly before it (its own brake episode) kicks sim2's formation by a few cm that
+    /// decay with the dominant pole's 1.6 s.
+    pub fn least_error_before(e: &[(f64, f64, [f64; 2])], k: usize, window: usize) -> f64 {
+        e[k.saturating_sub(window)..k]
+            .iter()
+            .map(|x| x.1)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The longest a stall of this 2-core VM silences an input or brakes an agent, in steps of
     /// the 100 Hz loop (measured: 60-80 ms; README, "Machine stalls"). Every injected fault
     /// of the real-time tests lasts far longer (1-3 s).

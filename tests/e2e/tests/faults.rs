@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use formation_core::sim::{simulate_with, trajectory_csv, SimOptions};
 use formation_e2e::runlog::{
-    brake_episodes, errors, line_from, line_with, log, number_after, recovered_at, sensor_gaps,
-    summary, STALL_STEPS,
+    accounted_brake_episodes, errors, least_error_before, line_from, line_with, log, number_after,
+    recovered_at, sensor_gaps, summary, STALL_STEPS,
 };
 use formation_e2e::{launch, max_difference, paper, root};
 
@@ -122,13 +122,8 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     // the respawn delay of 1 s and its start-up), and any an agent's stall on this loaded
     // machine caused (a few steps each); every braked agent-step is in one of them
     let dt = s.dt;
-    let episodes = brake_episodes(&plant, s.steps as u64);
+    let episodes = accounted_brake_episodes(&plant, &s);
     let braked = s.count("command_timeout");
-    let total: u64 = episodes.iter().map(|&(_, from, to)| to - from).sum();
-    assert_eq!(
-        braked, total,
-        "the counter against the logged episodes {episodes:?}"
-    );
     let kill = *episodes
         .iter()
         .filter(|e| e.0 == 3)
@@ -149,13 +144,8 @@ fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     let others: Vec<_> = episodes.iter().filter(|e| **e != kill).collect();
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
     let at = |k: u64| e[k as usize];
-    // converged before the kill: below 1 cm at some step of the 10 s before it (a stall's
-    // brake just before the kill, logged as its own episode, kicks sim2's formation by a few
-    // cm that decay with the dominant pole's 1.6 s: the error at the kill itself may be that)
-    let before = e[last as usize - 1000..last as usize]
-        .iter()
-        .map(|x| x.1)
-        .fold(f64::INFINITY, f64::min);
+    // converged before the kill: below 1 cm at some step of the 10 s before it
+    let before = least_error_before(&e, last as usize, 1000);
     let at_kill = at(last).1;
     let peak = e[last as usize..].iter().map(|x| x.1).fold(0.0, f64::max);
     // back below 1 cm, and held there for 1 s
@@ -239,12 +229,7 @@ fn realtime_stopped_plant_is_followed_again_at_once() {
     let k = *resumed.iter().min().unwrap();
     // the plant commands every agent again within a stall's few steps of its return: no brake
     // episode longer than that, and none that ends after the run (a deaf plant brakes to the end)
-    let episodes = brake_episodes(&plant, s.steps as u64);
-    assert_eq!(
-        s.count("command_timeout"),
-        episodes.iter().map(|&(_, from, to)| to - from).sum::<u64>(),
-        "{episodes:?}"
-    );
+    let episodes = accounted_brake_episodes(&plant, &s);
     assert!(
         episodes
             .iter()
@@ -252,12 +237,8 @@ fn realtime_stopped_plant_is_followed_again_at_once() {
         "every brake episode is stall-length: {episodes:?}"
     );
     let e = errors(&std::fs::read_to_string(dir.join("trajectory.csv")).unwrap());
-    // converged before the stop: below 1 cm at some step of the 10 s before it (as for the
-    // kill above, a stall's brake shortly before may have kicked it by a few cm since)
-    let before = e[k as usize - 1000..k as usize]
-        .iter()
-        .map(|x| x.1)
-        .fold(f64::INFINITY, f64::min);
+    // converged before the stop: below 1 cm at some step of the 10 s before it
+    let before = least_error_before(&e, k as usize, 1000);
     let peak = e[k as usize..].iter().map(|x| x.1).fold(0.0, f64::max);
     let settled = recovered_at(&e, k as usize, 0.01, 100);
     eprintln!(

@@ -8,8 +8,8 @@ use std::process::{Command, Output};
 use std::time::Instant;
 
 use formation_e2e::runlog::{
-    brake_episodes, errors, line_from, log, number_after, recovered_at, sensor_gaps, summary,
-    STALL_STEPS,
+    brake_episodes, errors, least_error_before, line_from, log, number_after, recovered_at,
+    sensor_gaps, summary, STALL_STEPS,
 };
 use formation_e2e::{bins, launch, out_dir, reference_csv, root};
 
@@ -194,10 +194,7 @@ fn realtime_link_cut_of_one_host_is_detected_and_the_formation_recovers() {
     // that decay with the dominant pole's 1.6 s: the CI run on 43def04 was 1.2 cm off in all
     // of the last 2 s); the cut's peak must dwarf the error it met
     let at_cut = e[braked_at as usize - 10].1;
-    let before = e[(braked_at as usize).saturating_sub(1000)..braked_at as usize - 10]
-        .iter()
-        .map(|x| x.1)
-        .fold(f64::INFINITY, f64::min);
+    let before = least_error_before(&e, braked_at as usize - 10, 990);
     let peak = e[braked_at as usize..]
         .iter()
         .map(|x| x.1)
