@@ -475,6 +475,24 @@ pub mod runlog {
     /// of the real-time tests lasts far longer (1-3 s).
     pub const STALL_STEPS: u64 = 25;
 
+    /// The rewinds of agent `agent`'s own period in an agent_node log (a log of one agent or
+    /// of a process of several): (the plant's step it followed again, the own period's last
+    /// step). The steps from the first to the second were computed twice, once on the own
+    /// period (every sensor silent: without any edge) and once on the plant's returned samples.
+    pub fn own_period_rewinds(agent_log: &str, agent: usize) -> Vec<(u64, u64)> {
+        let mine = format!("agent {agent}: sensor {agent}<-");
+        agent_log
+            .lines()
+            .filter(|l| l.contains(&mine) && l.contains("behind the own period's step"))
+            .filter_map(|l| {
+                Some((
+                    number_after(l, "returned at step ")?,
+                    number_after(l, "behind the own period's step ")?,
+                ))
+            })
+            .collect()
+    }
+
     /// The silences of sensor `edge` (`"2<-3"`) in an agent_node log: (the last step before
     /// it, the step it delivers again, `None` if it never does). A silence that starts at or
     /// after `last_step` is the end of the run (the plant stopped) and is left out.

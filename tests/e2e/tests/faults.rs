@@ -10,7 +10,7 @@ use std::time::Instant;
 use formation_core::sim::{simulate_with, trajectory_csv, SimOptions};
 use formation_e2e::runlog::{
     accounted_brake_episodes, errors, least_error_before, line_from, line_with, log, number_after,
-    recovered_at, sensor_gaps, summary, STALL_STEPS,
+    own_period_rewinds, recovered_at, sensor_gaps, summary, STALL_STEPS,
 };
 use formation_e2e::{launch, max_difference, paper, root};
 
@@ -202,16 +202,7 @@ fn realtime_stopped_plant_is_followed_again_at_once() {
         let agent = log(&dir, &format!("agent_{i}"));
         // every rewind the agent logged (a stall of the loaded machine may add a short one):
         // the stop's is the one furthest behind the own period
-        let rewinds: Vec<(u64, u64)> = agent
-            .lines()
-            .filter(|l| l.contains("behind the own period's step"))
-            .filter_map(|l| {
-                Some((
-                    number_after(l, "returned at step ")?,
-                    number_after(l, "behind the own period's step ")?,
-                ))
-            })
-            .collect();
+        let rewinds = own_period_rewinds(&agent, i);
         let &(k, own) = rewinds
             .iter()
             .max_by_key(|(k, own)| own - k)
@@ -365,13 +356,18 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
         .filter(|g| !(500..800).contains(&g.0))
         .map(|&(from, to)| to.unwrap_or(from) - from)
         .sum();
-    // and the own-period steps after the end of the run (the plant stopped, the agent not yet)
+    // the own-period steps after the end of the run (the plant stopped, the agent not yet)
     let own_after_end = number_after(stats, "\"steps\":")
         .unwrap_or(0)
         .saturating_sub(s.steps as u64 + 1);
+    // and the steps a stall's own period computed without any edge and the plant's returned
+    // samples then had computed again (the CI run on 5f80a9f: a stall silenced 2<-3 too, the
+    // own period rewound once, and the count was 303)
+    let rewinds = own_period_rewinds(&agents, 2);
+    let rewound: u64 = rewinds.iter().map(|&(k, l)| l + 1 - k).sum();
     assert!(
-        (250..=300 + stalls + own_after_end).contains(&without),
-        "{stats}"
+        (250..=300 + stalls + own_after_end + rewound).contains(&without),
+        "{stats}; stalls of 2<-3 outside the silence {stalls} steps, own period after the end {own_after_end}, rewinds {rewinds:?}"
     );
     let diag = std::fs::read_to_string(dir.join("diagnostics.jsonl")).unwrap_or_default();
     let warned = diag.lines().any(|l| {
