@@ -103,11 +103,13 @@ fn lockstep_restarted_agent_rejoins_with_state_zero_as_the_simulation_says() {
 /// Real time, sim2: agent 3 is killed (SIGKILL) 20 s into the run and respawned 1 s later.
 /// The plant holds its last command for command_timeout, then brakes it; the new process starts
 /// from xi = 0 and rejoins; the formation error returns below 1 cm (and stays there for 1 s).
+/// The run lasts 38 s: 6.9 s of recovery after the return in a quiet run, 13.4 s with node
+/// processes stopped for 60-150 ms every 1.5-4 s (each stop a short brake episode).
 #[test]
 fn realtime_killed_agent_is_braked_then_rejoins_and_the_formation_recovers() {
     let (o, dir) = script(
         "kill_realtime",
-        "$SCRIPT --scenario sim2 --duration 34 --realtime --respawn --respawn-delay 1 --out $OUT & L=$!; \
+        "$SCRIPT --scenario sim2 --duration 38 --realtime --respawn --respawn-delay 1 --out $OUT & L=$!; \
          wait_stepping || exit 9; sleep 20; kill -KILL $(pid_of agent_3); wait $L",
     );
     let plant = log(&dir, "plant_sim");
