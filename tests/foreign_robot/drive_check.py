@@ -148,12 +148,16 @@ def main():
                         "nonincreasing": sum(1 for x in d if x <= 0),
                         "not_one_period": sum(1 for x in d if abs(x - 0.01) > 1e-6),
                         "off_grid": sum(1 for x in d if abs(x / 0.01 - round(x / 0.01)) > 1e-4)})
-        rates.append((len(st) - 1) / ((st[-1] - st[0]) / 1e9))
+        # the loop's rate: one over its median stamp spacing (a stall of this shared machine
+        # makes one late tick, a longer spacing, counted in not_one_period; over the whole span
+        # a 100 ms stall in 6 s would read 98.3 Hz)
+        rates.append(1.0 / sorted(d)[len(d) // 2])
     out = {
         "kinematics": args.kinematics, "robots": n, "drive_s": t_stop - t_drive,
         "rates_hz": rates, "stamp_spacing_s": spacing,
         "stamp_age_s": {"min": min(offsets) / 1e9, "max": max(offsets) / 1e9,
-                        "median": sorted(offsets)[len(offsets) // 2] / 1e9},
+                        "median": sorted(offsets)[len(offsets) // 2] / 1e9,
+                        "p99": sorted(offsets)[(99 * len(offsets)) // 100] / 1e9},
         "frames": sorted(frames), "max_quaternion_norm_error": qnorm_err[0],
         "goal_errors_m": errors, "drift_after_timeout_m": drift,
     }
