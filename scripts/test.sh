@@ -13,8 +13,12 @@ cargo fmt --all --check
 echo "== cargo clippy (all targets, -D warnings)"
 cargo clippy --release --workspace --all-targets -q -- -D warnings
 
-echo "== node binaries for the DDS end-to-end tests (the e2e tests run them)"
-cargo build --release -q -p agent_node -p pilot_node -p plant_sim
+echo "== one release build of every target: the tests, the node binaries and probes the DDS tests run"
+# one feature set (the workspace's, with its dev-dependencies): cargo test below and every stage
+# after it use these artifacts and build nothing more (a separate -p agent_node -p pilot_node
+# -p plant_sim build resolves other features and rebuilt every crate under the nodes: 6 min)
+cargo build --release -q --workspace --all-targets
+export FORMATION_BIN_DIR="$PWD/target/release"
 
 echo "== cargo test (release): unit, property, integration, end-to-end over DDS in a private netns"
 cargo test --release --workspace 2>&1 | tee target/cargo-test.log

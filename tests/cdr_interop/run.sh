@@ -36,9 +36,11 @@ rm -rf "$OUT" && mkdir -p "$OUT" || die "cannot create $OUT"
 cd "$ROOT" || die "cannot cd to $ROOT"
 
 # ---- 2. Rust export --------------------------------------------------------------------------
+# (formation_msgs' test cdr_interop, selected from the workspace: the workspace's feature set, so
+# the test command's one build serves it; `-p formation_msgs` resolves other features, rebuilds)
 echo "cdr_interop: Rust export (RustDDS CDR) -> $OUT"
 CDR_INTEROP_DIR="$OUT" CDR_INTEROP_PHASE=export \
-    cargo test --release --quiet -p formation_msgs --test cdr_interop \
+    cargo test --release --quiet --workspace --test cdr_interop \
     || die "the Rust test (export phase) failed; see above"
 
 # ---- 3. Python compare -----------------------------------------------------------------------
@@ -50,7 +52,7 @@ compare_status=$?
 # ---- 4. Rust verify (decode rosbags' bytes with RustDDS) -------------------------------------
 echo "cdr_interop: RustDDS decodes rosbags bytes"
 CDR_INTEROP_DIR="$OUT" CDR_INTEROP_PHASE=verify \
-    cargo test --release --quiet -p formation_msgs --test cdr_interop interop_exchange
+    cargo test --release --quiet --workspace --test cdr_interop interop_exchange
 verify_status=$?
 
 # ---- 5. Summary (its last line is the verdict) -------------------------------------------------

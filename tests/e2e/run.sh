@@ -33,5 +33,5 @@ fi
 
 cd "$ROOT"
 export OPENBLAS_NUM_THREADS=1
-cargo build --release -q -p agent_node -p pilot_node -p plant_sim
+cargo build --release -q --workspace --all-targets   # what formation_e2e::bins() builds
 exec cargo test --release -q -p formation_e2e -- --nocapture --test-threads=2 "$@"

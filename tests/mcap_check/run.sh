@@ -37,8 +37,10 @@ fi
 
 # ---- 2. a DDS run in a private network namespace ---------------------------------------------
 cd "$ROOT" || die "cannot cd to $ROOT"
-OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim \
-    || die "building the node binaries failed"
+if [ -z "${FORMATION_BIN_DIR:-}" ]; then   # scripts/test.sh has built them and says where
+    OPENBLAS_NUM_THREADS=1 cargo build --release -q -p agent_node -p pilot_node -p plant_sim \
+        || die "building the node binaries failed"
+fi
 rm -rf "$OUT" && mkdir -p "$OUT" || die "cannot create $OUT"
 echo "mcap_check: lockstep sim1 for $DURATION s over DDS (private network namespace) -> $OUT"
 tests/e2e/run.sh --netns launch_scripts/run_formation.sh --scenario sim1 --duration "$DURATION" \

@@ -31,7 +31,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 HERE="$ROOT/tests/security"
 OUT="$ROOT/target/security"
-BIN="$ROOT/target/release"
+BIN="${FORMATION_BIN_DIR:-$ROOT/target/release}"
 SCRIPT="$ROOT/launch_scripts/run_formation.sh"
 LOCKSTEP_SECONDS=10
 REALTIME_SECONDS=16
@@ -43,8 +43,12 @@ if [ "${1:-}" != --inside ]; then
     done
     cd "$ROOT"
     export OPENBLAS_NUM_THREADS=1
-    cargo build --release -q -p agent_node -p pilot_node -p plant_sim
-    cargo build --release -q -p formation_e2e --bin graph_probe --bin steering_pub
+    if [ -z "${FORMATION_BIN_DIR:-}" ]; then   # scripts/test.sh has built them and says where
+        cargo build --release -q -p agent_node -p pilot_node -p plant_sim
+        cargo build --release -q -p formation_e2e --bin graph_probe --bin steering_pub
+    fi
+    [ -x "$BIN/graph_probe" ] && [ -x "$BIN/steering_pub" ] && [ -x "$BIN/agent_node" ] \
+        || die "the node binaries, graph_probe and steering_pub are not all in $BIN"
     rm -rf "$OUT"
     mkdir -p "$OUT"
     # the formation's keystore, with a viewer and an intruder that may not steer

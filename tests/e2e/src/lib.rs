@@ -49,17 +49,11 @@ pub fn bins() -> &'static Path {
         let st = c
             .current_dir(root())
             .env("OPENBLAS_NUM_THREADS", "1")
-            .args([
-                "build",
-                "--release",
-                "-q",
-                "-p",
-                "agent_node",
-                "-p",
-                "pilot_node",
-                "-p",
-                "plant_sim",
-            ])
+            // the workspace's every target, as `cargo test --release --workspace` builds them:
+            // one feature set, so after the test command's build (scripts/test.sh) this builds
+            // nothing; `-p agent_node -p pilot_node -p plant_sim` resolves other features and
+            // rebuilt every crate under the nodes
+            .args(["build", "--release", "-q", "--workspace", "--all-targets"])
             .status()
             .expect("cargo build");
         assert!(st.success(), "building the node binaries failed");
