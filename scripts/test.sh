@@ -19,6 +19,16 @@ echo "== one release build of every target: the tests, the node binaries and pro
 # -p plant_sim build resolves other features and rebuilt every crate under the nodes: 6 min)
 cargo build --release -q --workspace --all-targets
 export FORMATION_BIN_DIR="$PWD/target/release"
+# ... and so do the node binaries a user builds alone (and the colcon stage below, which builds
+# each package alone) through formation_hack: if they are not already built, the workspace-hack
+# crate is stale (a dependency or feature changed without `cargo hakari generate`)
+stale=$(cargo build --release -p agent_node -p pilot_node -p plant_sim --message-format=json 2>/dev/null \
+  | grep -c '"reason":"compiler-artifact".*"fresh":false' || true)
+if [ "$stale" != 0 ]; then
+  echo "test: cargo build -p agent_node -p pilot_node -p plant_sim rebuilt $stale crates after the workspace build:" \
+    "formation_hack is stale; run \`cargo hakari generate\` (formation_hack/src/lib.rs)" >&2
+  exit 1
+fi
 
 echo "== cargo test (release): unit, property, integration, end-to-end over DDS in a private netns"
 cargo test --release --workspace 2>&1 | tee target/cargo-test.log
