@@ -8,7 +8,9 @@ bash scripts/setup.sh
 export OPENBLAS_NUM_THREADS=1
 
 echo "== cargo fmt --check"
-cargo fmt --all --check
+# every workspace member; not `--all`, which also takes local path dependencies, and
+# formation_hack's path dependency on vendor/rustdds (formatted as upstream's, not ours)
+cargo fmt --check
 
 echo "== cargo clippy (all targets, -D warnings)"
 cargo clippy --release --workspace --all-targets -q -- -D warnings
