@@ -350,28 +350,55 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
             || agents.contains("every sensor is silent"),
         "agent 2 with 2<-3 and 2<-4 both silent says so: {gaps:?}"
     );
-    let stats = line_with(&agents, "agent 2: stopping; stats").expect("agent 2 stats");
-    let without = number_after(stats, "\"steps_without_edge\":").unwrap_or(0);
-    // the 3 s of the silence less sensor_timeout, the steps of any stall outside it,
-    let stalls: u64 = gaps
-        .iter()
-        .filter(|g| !(500..800).contains(&g.0))
-        .map(|&(from, to)| to.unwrap_or(from) - from)
-        .sum();
-    // the own-period steps after the end of the run (the plant stopped, the agent not yet)
-    let own_after_end = number_after(stats, "\"steps\":")
-        .unwrap_or(0)
-        .saturating_sub(s.steps as u64 + 1);
-    // and the steps a stall's own period computed without any edge and the plant's returned
-    // samples then had computed again (the CI run on 5f80a9f: a stall silenced 2<-3 too, the
-    // own period rewound once, and the count was 303)
-    let rewinds = own_period_rewinds(&agents, 2);
-    let rewound: u64 = rewinds.iter().map(|&(k, l)| l + 1 - k).sum();
-    assert!(
-        (250..=300 + stalls + own_after_end + rewound).contains(&without),
-        "{stats}; stalls of 2<-3 outside the silence {stalls} steps, own period after the end {own_after_end}, rewinds {rewinds:?}"
-    );
+    // steps_without_edge, from agent 2's last /diagnostics status before the end of the run
+    // (its exit stats also count the own period it runs on after the plant stops, for as long
+    // as the launch script takes to stop it: 9 steps in the CI run on 306596c)
     let diag = std::fs::read_to_string(dir.join("diagnostics.jsonl")).unwrap_or_default();
+    let value = |v: &serde_json::Value, key: &str| -> Option<u64> {
+        v["values"][key].as_str().and_then(|x| x.parse().ok())
+    };
+    let (at, without) = diag
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["name"] == "/agent_2")
+        .filter_map(|v| {
+            Some((
+                value(&v, "next_step")?,
+                value(&v, "steps_without_edge").unwrap_or(0),
+            ))
+        })
+        .filter(|&(next, _)| next <= s.steps as u64)
+        .max_by_key(|&(next, _)| next)
+        .expect("a /diagnostics status of agent 2");
+    assert!(
+        at > 810,
+        "agent 2's last /diagnostics status before the end is at step {at}, not after the silence"
+    );
+    // it counts the steps computed while an edge was silent: the silence of 2<-4 (3 s less
+    // sensor_timeout: 296 steps) and any stall of either sensor, all logged as gaps (after
+    // step, back at step), up to that status; and the steps a stall's own period computed
+    // without any edge that the plant's returned samples then had computed again (the CI run
+    // on 5f80a9f: a stall in the silence silenced 2<-3 too, one rewind, 303 counted)
+    let mut without_edge = std::collections::BTreeSet::new();
+    for edge in ["2<-3", "2<-4"] {
+        for (from, to) in sensor_gaps(&agents, edge, s.steps as u64) {
+            without_edge.extend(from + 1..to.unwrap_or(at).min(at));
+        }
+    }
+    let rewinds = own_period_rewinds(&agents, 2);
+    let rewound: u64 = rewinds
+        .iter()
+        .filter(|&&(k, _)| k < at)
+        .map(|&(k, l)| l + 1 - k)
+        .sum();
+    let bound = without_edge.len() as u64 + rewound;
+    assert!(
+        (250..=bound).contains(&without),
+        "agent 2 counted {without} steps without an edge up to step {at}; its sensors were silent for {} steps (gaps 2<-3 {:?}, 2<-4 {:?}), rewinds {rewinds:?}",
+        without_edge.len(),
+        sensor_gaps(&agents, "2<-3", s.steps as u64),
+        sensor_gaps(&agents, "2<-4", s.steps as u64),
+    );
     let warned = diag.lines().any(|l| {
         let v: serde_json::Value = serde_json::from_str(l).unwrap();
         v["name"] == "/agent_2"
