@@ -8,9 +8,7 @@ bash scripts/setup.sh
 export OPENBLAS_NUM_THREADS=1
 
 echo "== cargo fmt --check"
-# every workspace member; not `--all`, which also takes local path dependencies, and
-# formation_hack's path dependency on vendor/rustdds (formatted as upstream's, not ours)
-cargo fmt --check
+cargo fmt --all --check
 
 echo "== cargo clippy (all targets, -D warnings)"
 cargo clippy --release --workspace --all-targets -q -- -D warnings
