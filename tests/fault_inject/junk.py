@@ -214,7 +214,18 @@ def main():
     ap.add_argument("--rate", type=float, default=8000.0, help="datagrams per second")
     ap.add_argument("--stop", help="stop as soon as this file exists")
     ap.add_argument("--seed", type=int, default=20261215)
+    ap.add_argument("--ports", help="P,P,...: aim every other datagram at these ports instead of "
+                    "the bound ones (tests/fault_inject/startup_flood.sh: the ports of a "
+                    "participant that does not exist yet)")
     args = ap.parse_args()
+    fixed_ports = None
+    if args.ports:
+        try:
+            fixed_ports = sorted({int(p) for p in args.ports.split(",")})
+        except ValueError:
+            sys.exit(f"junk: --ports: not a comma-separated list of ports: {args.ports!r}")
+        if not fixed_ports or any(not 0 < p < 65536 for p in fixed_ports):
+            sys.exit(f"junk: --ports: a port is outside 1-65535: {args.ports!r}")
     ok, names = only_loopback()
     if not ok or os.environ.get("FORMATION_E2E_IN_NETNS") != "1":
         sys.exit(f"junk: refusing to send: not in the private network namespace (interfaces {names})")
@@ -238,7 +249,7 @@ def main():
             break
         # pace: at most rate * elapsed datagrams so far
         if now - refreshed > 0.5:
-            bound, refreshed = bound_ports(), now
+            bound, refreshed = (fixed_ports or bound_ports()), now
             bound_seen.update(bound)
         ahead = n - args.rate * now
         if ahead > 0:
