@@ -354,17 +354,20 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
     // (its exit stats also count the own period it runs on after the plant stops, for as long
     // as the launch script takes to stop it: 9 steps in the CI run on 306596c)
     let diag = std::fs::read_to_string(dir.join("diagnostics.jsonl")).unwrap_or_default();
+    let statuses: Vec<serde_json::Value> = diag
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
     let value = |v: &serde_json::Value, key: &str| -> Option<u64> {
         v["values"][key].as_str().and_then(|x| x.parse().ok())
     };
-    let (at, without) = diag
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+    let (at, without) = statuses
+        .iter()
         .filter(|v| v["name"] == "/agent_2")
         .filter_map(|v| {
             Some((
-                value(&v, "next_step")?,
-                value(&v, "steps_without_edge").unwrap_or(0),
+                value(v, "next_step")?,
+                value(v, "steps_without_edge").unwrap_or(0),
             ))
         })
         .filter(|&(next, _)| next <= s.steps as u64)
@@ -379,11 +382,10 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
     // step, back at step), up to that status; and the steps a stall's own period computed
     // without any edge that the plant's returned samples then had computed again (the CI run
     // on 5f80a9f: a stall in the silence silenced 2<-3 too, one rewind, 303 counted)
+    let gaps_24 = sensor_gaps(&agents, "2<-4", s.steps as u64);
     let mut without_edge = std::collections::BTreeSet::new();
-    for edge in ["2<-3", "2<-4"] {
-        for (from, to) in sensor_gaps(&agents, edge, s.steps as u64) {
-            without_edge.extend(from + 1..to.unwrap_or(at).min(at));
-        }
+    for &(from, to) in gaps.iter().chain(&gaps_24) {
+        without_edge.extend(from + 1..to.unwrap_or(at).min(at));
     }
     let rewinds = own_period_rewinds(&agents, 2);
     let rewound: u64 = rewinds
@@ -396,11 +398,10 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
         (250..=bound).contains(&without),
         "agent 2 counted {without} steps without an edge up to step {at}; its sensors were silent for {} steps (gaps 2<-3 {:?}, 2<-4 {:?}), rewinds {rewinds:?}",
         without_edge.len(),
-        sensor_gaps(&agents, "2<-3", s.steps as u64),
-        sensor_gaps(&agents, "2<-4", s.steps as u64),
+        gaps,
+        gaps_24,
     );
-    let warned = diag.lines().any(|l| {
-        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+    let warned = statuses.iter().any(|v| {
         v["name"] == "/agent_2"
             && v["level"] == 1
             && v["message"].as_str().unwrap_or("").contains("2<-4 silent")
@@ -409,9 +410,8 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
         warned,
         "no WARN status of /agent_2 on /diagnostics:\n{diag}"
     );
-    let ok_names: std::collections::BTreeSet<String> = diag
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+    let ok_names: std::collections::BTreeSet<String> = statuses
+        .iter()
         .map(|v| v["name"].as_str().unwrap_or("").to_string())
         .collect();
     for node in [
@@ -434,7 +434,7 @@ fn realtime_silent_sensor_is_dropped_from_eta_and_taken_back() {
         "e2e silent sensor: agent 2 computed {without} steps without 2<-4 (2<-3 silent in stalls: {gaps:?}); formation error {:.3e} m at the silence, at most {during:.3e} m during it, {:.3e} m at the end ({} /diagnostics statuses)",
         e[k0].1,
         s.final_formation_error,
-        diag.lines().count()
+        statuses.len()
     );
     assert!(during < 1.0, "bounded: {during}");
     assert!(s.final_formation_error < e[k0 + 300].1.max(0.01), "{s:?}");
