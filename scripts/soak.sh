@@ -10,7 +10,9 @@
 # Verdict (exit status 0 when both hold): resident memory flat (growth after the first minute
 # under 1 % for every process), and no fault counted: at the end every counter is 0 but the
 # start-up ones (no_steering_yet, no_command_yet, repeated_measurement,
-# repeated_steering_point) and viewer_writes_without_subscriber.
+# repeated_steering_point) and viewer_writes_without_subscriber. An agent's counters are taken
+# as of its last input (`counters_at_last_input` of its exit stats): the sensor and steering
+# timeouts it counts once the plant has stopped are the end of the run (both are printed).
 #
 #   scripts/soak.sh [--seconds S] [--out DIR] [--plant-args "..."]   (e.g. "--record false")
 set -uo pipefail
@@ -24,7 +26,7 @@ while [ $# -gt 0 ]; do
         --seconds) SECONDS_RUN="${2:?}"; shift 2 ;;
         --out) OUT="${2:?}"; shift 2 ;;
         --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
-        -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "soak: unknown argument \`$1\`" >&2; exit 2 ;;
     esac
 done
@@ -80,9 +82,15 @@ for kv in $(echo "$plant" | tr -d '{} "' | tr ',' ' '); do
 done
 for f in "$OUT"/run/logs/agents_*.log "$OUT/run/logs/pilot.log"; do
     grep -o 'stopping; stats .*' "$f" | while read -r line; do echo "- $(basename "$f" .log): ${line#stopping; stats }"; done
-    for kv in $(grep -o 'stopping; stats .*' "$f" | grep -o '"counters":{[^}]*}' | sed 's/"counters"://' | tr -d '{} "' | tr ',' ' '); do
-        k=${kv%%:*}; [ -n "$k" ] && { [[ "$k" =~ $allowed ]] || echo "$k" >>"$OUT/unexpected"; }
-    done
+    # an agent's verdict counts what it had counted at its last input: the sensor and steering
+    # timeouts after it are the silence once the plant and the pilot stopped (both shown above)
+    while read -r line; do
+        c=$(echo "$line" | grep -o '"counters_at_last_input":{[^}]*}' | sed 's/"counters_at_last_input"://')
+        [ -n "$c" ] || c=$(echo "$line" | grep -o '"counters":{[^}]*}' | sed 's/"counters"://')
+        for kv in $(echo "$c" | tr -d '{} "' | tr ',' ' '); do
+            k=${kv%%:*}; [ -n "$k" ] && { [[ "$k" =~ $allowed ]] || echo "$k" >>"$OUT/unexpected"; }
+        done
+    done < <(grep -o 'stopping; stats .*' "$f")
 done
 [ -s "$OUT/unexpected" ] && bad=1
 echo

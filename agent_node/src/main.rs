@@ -374,6 +374,9 @@ async fn run() -> Result<()> {
             "agent": m.number(),
             "steps": m.steps(),
             "counters": m.counters().to_json(),
+            // without what was counted after the last sample (at the end of a run: the
+            // timeouts of the silence after the plant and the pilot stopped)
+            "counters_at_last_input": m.counters_at_last_input().to_json(),
         });
         rn.log
             .info(&format!("agent {}: stopping; stats {stats}", m.number()));

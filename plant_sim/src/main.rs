@@ -995,6 +995,12 @@ async fn run() -> Result<()> {
         }
     }
     let wall = started.elapsed().as_secs_f64();
+    // the moment the run ends for the other nodes: their inputs stop now, so the timeouts they
+    // count after this line are the end of the run
+    log.info(&format!(
+        "stepping ended after step {done_steps} ({})",
+        aborted.as_deref().unwrap_or("completed")
+    ));
     if let Some(w) = out.csv.as_mut() {
         w.flush()
             .map_err(|e| Error::runtime(format!("writing trajectory.csv: {e}")))?;

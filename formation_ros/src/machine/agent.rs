@@ -181,6 +181,9 @@ pub struct AgentMachine {
     two_steering: bool,
     exit: Option<ExitRequest>,
     counters: Counters,
+    /// The counters as they were after the last sample received (see
+    /// [`AgentMachine::counters_at_last_input`]).
+    at_last_input: Counters,
 }
 
 impl AgentMachine {
@@ -217,6 +220,7 @@ impl AgentMachine {
             two_steering: false,
             exit: None,
             counters: Counters::default(),
+            at_last_input: Counters::default(),
         }
     }
 
@@ -233,6 +237,14 @@ impl AgentMachine {
     /// The counters.
     pub fn counters(&self) -> &Counters {
         &self.counters
+    }
+
+    /// The counters as they were right after the last measurement or steering sample was
+    /// received. What was counted after it happened while no input came: when the plant and
+    /// the pilot stopped (the end of a run), that is the sensor and steering timeouts of the
+    /// silence that follows, not faults of the run.
+    pub fn counters_at_last_input(&self) -> &Counters {
+        &self.at_last_input
     }
 
     /// Counts an event of the binary's (a failed publish, a skipped viewer write, a test hook).
@@ -274,6 +286,16 @@ impl AgentMachine {
 
     /// Feeds one input received at `now` (s).
     pub fn on_input(&mut self, now: f64, input: AgentInput) -> Vec<AgentAction> {
+        let sample = !matches!(input, AgentInput::SteeringWriters(_));
+        let out = self.input(now, input);
+        // cloned only when something was counted since the last input
+        if sample && self.at_last_input != self.counters {
+            self.at_last_input = self.counters.clone();
+        }
+        out
+    }
+
+    fn input(&mut self, now: f64, input: AgentInput) -> Vec<AgentAction> {
         let mut out = Vec::new();
         if self.exit.is_some() {
             return out;
@@ -1201,6 +1223,45 @@ mod tests {
         assert!(m.silent_edges().is_empty());
         assert_eq!(m.counters().get(Reason::SensorRecovered), 1);
         assert!(m.health(t + DT).degraded.is_none());
+    }
+
+    /// The end of a run: the plant and the pilot stop, and the timeouts that follow are
+    /// counted, but not in the counters as of the last input; a later input takes them in.
+    #[test]
+    fn counters_at_last_input_leave_out_the_silence_after_it() {
+        let mut m = machine(true);
+        feed(&mut m, 0.0, vec![steer(0, 0.0)]);
+        let mut t = 0.0;
+        for k in 1..=3 {
+            t = k as f64 * DT;
+            feed(
+                &mut m,
+                t,
+                vec![steer(k - 1, 0.0), meas(1, k, 1.0), meas(2, k, 1.0)],
+            );
+        }
+        assert_eq!(m.counters_at_last_input(), m.counters());
+        // every input stops at 0.03 s
+        while t < 0.2 {
+            t += 0.001;
+            if m.poll_timeout().is_some_and(|d| t >= d) {
+                m.on_tick(t);
+            }
+        }
+        assert_eq!(m.counters().get(Reason::SensorTimeout), 2);
+        // counted at every step of the agent's own period since
+        assert!(m.counters().get(Reason::SteeringTimeout) >= 1);
+        let before = m.counters_at_last_input();
+        assert_eq!(before.get(Reason::SensorTimeout), 0);
+        assert_eq!(before.get(Reason::SteeringTimeout), 0);
+        assert_eq!(before.faults(), 0, "{before:?}");
+        // the writer count is not a sample: nothing moves
+        m.on_input(t, AgentInput::SteeringWriters(1));
+        assert_eq!(m.counters_at_last_input().get(Reason::SensorTimeout), 0);
+        // a sample after the silence: what was counted during it is now before the last input
+        feed(&mut m, t, vec![meas(1, 20, 1.0)]);
+        assert_eq!(m.counters_at_last_input().get(Reason::SensorTimeout), 2);
+        assert_eq!(m.counters_at_last_input(), m.counters());
     }
 
     #[test]
