@@ -8,9 +8,11 @@
 //! * every message is the serialized payload RustDDS puts on the wire for it ([`cdr_bytes`]:
 //!   4-byte encapsulation header `00 01 00 00` + little-endian CDR body), the bytes rosbag2
 //!   stores; log and publish times are given by the caller (the plant uses simulated time);
-//! * chunked (1 MiB chunks, zstd-compressed: the `mcap` crate's `zstd` feature builds the zstd
-//!   C sources with `cc`, no system library) with message indexes, chunk indexes, statistics
-//!   and summary offsets, so readers can seek;
+//! * chunked ([`CHUNK_SIZE`], zstd-compressed: the `mcap` crate's `zstd` feature builds the
+//!   zstd C sources with `cc`, no system library) with message indexes, chunk indexes,
+//!   statistics and summary offsets, so readers can seek. The chunk indexes stay in memory
+//!   until the summary is written at the end, one per chunk with an offset per channel: the
+//!   one part of the recorder that grows with the run (see [`CHUNK_SIZE`]);
 //! * written on its own thread ([`Recorder::spawn`] -> [`RecorderThread`]): the caller only
 //!   serializes (as the publisher does anyway) and queues the bytes, so compression and file
 //!   I/O are off the step's critical path. The queue is unbounded: no message is dropped.
@@ -121,6 +123,14 @@ impl std::fmt::Debug for Recorder {
     }
 }
 
+/// Uncompressed size at which a chunk is closed: 4 MiB. Each closed chunk leaves its chunk
+/// index (an offset per channel it holds) in memory until the file is finished, so the
+/// recorder's memory grows with the run by about 2 kB per chunk at N = 20 (69 channels):
+/// with 1 MiB chunks that was one chunk per 1.2 s and, measured, 3.8 kB/s of plant_sim's
+/// resident memory in a real-time N = 20 run; 4 MiB chunks cut it to 1.2 kB/s for 4 MB more
+/// of buffer, and the file is 2-4 % smaller (README, "Soak").
+pub const CHUNK_SIZE: u64 = 4 << 20;
+
 impl Recorder {
     /// Creates (truncates) `path` and writes the MCAP header (profile `ros2`).
     pub fn create(path: impl AsRef<Path>) -> Result<Self> {
@@ -135,7 +145,7 @@ impl Recorder {
                 " (mcap-rs)"
             ))
             .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(1 << 20))
+            .chunk_size(Some(CHUNK_SIZE))
             .create(BufWriter::with_capacity(1 << 16, file))
             .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))?;
         Ok(Recorder {
