@@ -155,7 +155,7 @@ set -e
 wait $P1 $P2 $P3 || true
 wait $L || die "the secured real-time run failed: $(tail -5 "$S.log")"
 agents="$S/logs/agents_1-4.log"
-stats() { grep -o "agent $1: stopping; stats .*" "$agents" | grep -o '"unexpected_steering_publisher":[0-9]*' | cut -d: -f2; }
+stats() { grep -o "agent $1: stopping; stats .*" "$agents" | grep -o '"counters":{[^}]*}' | grep -o '"unexpected_steering_publisher":[0-9]*' | cut -d: -f2; }
 check "the secured real-time run completed" "grep -q '\"completed\": true' '$S/summary.json'"
 check "no agent of the secured formation saw a second steering writer (detection messages)" \
     "[ \$(count 'writers publish on the steering topic at once' '$agents') = 0 ]"

@@ -7,6 +7,15 @@ use std::time::Instant;
 
 use formation_e2e::{final_positions, launch, max_difference, node, out_dir, paper, reference_csv};
 
+/// The `counters` of every `stopping; stats {...}` line of a log (one per agent).
+fn exit_counters(log: &str) -> Vec<serde_json::Value> {
+    log.lines()
+        .filter_map(|l| l.split_once("stopping; stats "))
+        .filter_map(|(_, json)| serde_json::from_str::<serde_json::Value>(json.trim()).ok())
+        .map(|v| v["counters"].clone())
+        .collect()
+}
+
 /// (1) and (6): the lockstep run of sim1 over DDS equals `formation_core::sim::simulate`, and
 /// two runs (one process per agent, then all agents in one process) give identical bytes.
 #[test]
@@ -239,7 +248,10 @@ fn nan_inputs_are_dropped_counted_and_the_run_completes() {
     );
     // every agent dropped the NaN steering command of step 200
     assert_eq!(
-        agents.matches("\"dropped_steering_invalid\":1").count(),
+        exit_counters(&agents)
+            .iter()
+            .filter(|c| c["dropped_steering_invalid"] == 1)
+            .count(),
         4,
         "{agents}"
     );
@@ -699,7 +711,10 @@ fn realtime_stale_inputs_are_detected_and_counted() {
     assert!(plant.contains("braking it"), "{plant}");
     let agents = std::fs::read_to_string(dir.join("agents.log")).unwrap();
     assert_eq!(
-        agents.matches("\"steering_timeout\":").count(),
+        exit_counters(&agents)
+            .iter()
+            .filter(|c| c.get("steering_timeout").is_some())
+            .count(),
         3,
         "{agents}"
     );
