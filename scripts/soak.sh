@@ -81,10 +81,10 @@ for kv in $(echo "$plant" | tr -d '{} "' | tr ',' ' '); do
     k=${kv%%:*}; [[ "$k" =~ $allowed ]] || bad=1
 done
 for f in "$OUT"/run/logs/agents_*.log "$OUT/run/logs/pilot.log"; do
-    grep -o 'stopping; stats .*' "$f" | while read -r line; do echo "- $(basename "$f" .log): ${line#stopping; stats }"; done
     # an agent's verdict counts what it had counted at its last input: the sensor and steering
-    # timeouts after it are the silence once the plant and the pilot stopped (both shown above)
+    # timeouts after it are the silence once the plant and the pilot stopped (both printed)
     while read -r line; do
+        echo "- $(basename "$f" .log): ${line#stopping; stats }"
         c=$(echo "$line" | grep -o '"counters_at_last_input":{[^}]*}' | sed 's/"counters_at_last_input"://')
         [ -n "$c" ] || c=$(echo "$line" | grep -o '"counters":{[^}]*}' | sed 's/"counters"://')
         for kv in $(echo "$c" | tr -d '{} "' | tr ',' ' '); do
