@@ -26,7 +26,7 @@ use crate::pilot::{Pilot, SteeringCommand};
 use crate::plant::Plant;
 
 /// The state of the loop at one sample `t_k`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct StepRecord {
     /// `t_k`, s.
     pub t: f64,
@@ -44,6 +44,34 @@ pub struct StepRecord {
     pub steering: SteeringCommand,
     /// Formation errors e_ij(t_k) per edge, in the order of [`SimResult::edges`], m.
     pub formation_errors: Vec<Vector3<f64>>,
+}
+
+impl Clone for StepRecord {
+    fn clone(&self) -> Self {
+        StepRecord {
+            t: self.t,
+            p: self.p.clone(),
+            v: self.v.clone(),
+            u: self.u.clone(),
+            steering_point: self.steering_point,
+            steering_velocity: self.steering_velocity,
+            steering: self.steering,
+            formation_errors: self.formation_errors.clone(),
+        }
+    }
+
+    /// Field by field, reusing this record's vectors (a long run's bounded history of records
+    /// copies into old records instead of allocating new ones).
+    fn clone_from(&mut self, source: &Self) {
+        self.t = source.t;
+        self.p.clone_from(&source.p);
+        self.v.clone_from(&source.v);
+        self.u.clone_from(&source.u);
+        self.steering_point = source.steering_point;
+        self.steering_velocity = source.steering_velocity;
+        self.steering = source.steering;
+        self.formation_errors.clone_from(&source.formation_errors);
+    }
 }
 
 /// Figures of a run.
@@ -293,4 +321,42 @@ pub fn trajectory_csv(result: &SimResult) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(n: usize, x: f64) -> StepRecord {
+        let v = vec![Vector3::new(x, -x, 2.0 * x); n];
+        StepRecord {
+            t: x,
+            p: v.clone(),
+            v: v.clone(),
+            u: v.clone(),
+            steering_point: Vector3::new(x, 0.0, 0.0),
+            steering_velocity: Vector3::new(0.0, x, 0.0),
+            steering: SteeringCommand::default(),
+            formation_errors: v,
+        }
+    }
+
+    #[test]
+    fn clone_from_copies_every_field_into_the_records_own_vectors() {
+        let source = record(20, 1.5);
+        let mut target = record(20, -3.0);
+        let buffers = |r: &StepRecord| {
+            [
+                r.p.as_ptr(),
+                r.v.as_ptr(),
+                r.u.as_ptr(),
+                r.formation_errors.as_ptr(),
+            ]
+        };
+        let before = buffers(&target);
+        target.clone_from(&source);
+        assert_eq!(target, source);
+        assert_eq!(buffers(&target), before);
+        assert_eq!(source.clone(), source);
+    }
 }

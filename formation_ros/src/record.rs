@@ -31,43 +31,70 @@ pub fn csv_rows(dof: usize, dt: f64, record: &StepRecord, header: bool) -> Strin
 /// dropped and the stride doubles, so memory stays below `cap` items however long the run,
 /// and the kept items stay evenly spaced. The newest item is always kept as well
 /// ([`Thinned::into_vec`]), so a figure ends where the run ended.
+///
+/// Constant memory once full: an item is offered by reference and copied with
+/// [`Clone::clone_from`] into the storage of one dropped earlier, so after the first `cap`
+/// items no item is allocated again (for an item whose `clone_from` reuses its buffers, as
+/// [`StepRecord`]'s does). Dropping and allocating records of a few kB at every halving
+/// instead let plant_sim's resident memory creep up for minutes (README, "Soak").
 #[derive(Debug, Clone)]
 pub struct Thinned<T> {
     items: Vec<T>,
+    /// Items dropped from `items`, kept for their storage.
+    spare: Vec<T>,
     last: Option<T>,
     stride: u64,
     seen: u64,
     cap: usize,
 }
 
-impl<T> Thinned<T> {
+impl<T: Clone> Thinned<T> {
     /// At most `cap` (>= 2) items kept, plus the newest.
     pub fn new(cap: usize) -> Self {
+        let cap = cap.max(2);
         Thinned {
-            items: Vec::new(),
+            items: Vec::with_capacity(cap),
+            spare: Vec::with_capacity(cap / 2 + 1),
             last: None,
             stride: 1,
             seen: 0,
-            cap: cap.max(2),
+            cap,
+        }
+    }
+
+    /// A copy of `item` in reused storage when there is some.
+    fn copy(spare: &mut Vec<T>, item: &T) -> T {
+        match spare.pop() {
+            Some(mut slot) => {
+                slot.clone_from(item);
+                slot
+            }
+            None => item.clone(),
         }
     }
 
     /// Offers the next item.
-    pub fn push(&mut self, item: T) {
+    pub fn push(&mut self, item: &T) {
         if self.seen.is_multiple_of(self.stride) {
-            self.items.push(item);
-            self.last = None;
+            if let Some(l) = self.last.take() {
+                self.spare.push(l);
+            }
+            let slot = Self::copy(&mut self.spare, item);
+            self.items.push(slot);
             if self.items.len() >= self.cap {
-                let mut i = 0;
-                self.items.retain(|_| {
-                    let keep = i % 2 == 0;
-                    i += 1;
-                    keep
-                });
+                // keep the even positions, in place: position 2i is untouched before swap i
+                let keep = self.items.len().div_ceil(2);
+                for i in 1..keep {
+                    self.items.swap(i, 2 * i);
+                }
+                self.spare.extend(self.items.drain(keep..));
                 self.stride *= 2;
             }
         } else {
-            self.last = Some(item);
+            match &mut self.last {
+                Some(l) => l.clone_from(item),
+                None => self.last = Some(Self::copy(&mut self.spare, item)),
+            }
         }
         self.seen += 1;
     }
@@ -98,7 +125,7 @@ mod tests {
     fn short_sequences_are_kept_whole() {
         let mut t = Thinned::new(10);
         for k in 0..9 {
-            t.push(k);
+            t.push(&k);
         }
         assert_eq!(t.into_vec(), (0..9).collect::<Vec<_>>());
     }
@@ -107,7 +134,7 @@ mod tests {
     fn long_sequences_stay_bounded_evenly_spaced_and_end_at_the_newest() {
         let mut t = Thinned::new(100);
         for k in 0..100_000u64 {
-            t.push(k);
+            t.push(&k);
         }
         let stride = t.stride();
         let v = t.into_vec();
@@ -120,5 +147,41 @@ mod tests {
             body.windows(2).all(|w| w[1] - w[0] == stride),
             "stride {stride}"
         );
+    }
+
+    /// Counts fresh copies (`clone`) apart from copies into existing storage (`clone_from`).
+    #[derive(Debug)]
+    struct Counted(u64, std::rc::Rc<std::cell::Cell<u64>>);
+
+    impl Clone for Counted {
+        fn clone(&self) -> Self {
+            self.1.set(self.1.get() + 1);
+            Counted(self.0, self.1.clone())
+        }
+        fn clone_from(&mut self, source: &Self) {
+            self.0 = source.0;
+        }
+    }
+
+    #[test]
+    fn once_full_no_item_is_allocated_again() {
+        let fresh = std::rc::Rc::new(std::cell::Cell::new(0));
+        let mut t = Thinned::new(100);
+        let mut after_first_fill = None;
+        for k in 0..100_000u64 {
+            t.push(&Counted(k, fresh.clone()));
+            if k == 200 {
+                after_first_fill = Some(fresh.get());
+            }
+        }
+        // the first 100 kept plus the first `last`: every later item reuses one of them
+        assert!(fresh.get() <= 101, "{} fresh copies", fresh.get());
+        assert_eq!(after_first_fill, Some(fresh.get()));
+        let stride = t.stride();
+        let v: Vec<u64> = t.into_vec().iter().map(|c| c.0).collect();
+        assert_eq!(*v.last().unwrap(), 99_999);
+        let body = &v[..v.len() - 1];
+        assert_eq!(body[0], 0);
+        assert!(body.windows(2).all(|w| w[1] - w[0] == stride));
     }
 }

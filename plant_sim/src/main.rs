@@ -930,7 +930,7 @@ async fn run() -> Result<()> {
                         io.publish_tf(k, &rec, &mut io_counters)?;
                         peak = peak.max(record::max_error(&rec));
                         if out.dir.is_some() {
-                            out.history.push(rec.clone());
+                            out.history.push(&rec);
                         }
                         if first.is_none() {
                             first = Some(rec.clone());
