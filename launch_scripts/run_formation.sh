@@ -106,7 +106,7 @@ for b in plant_sim pilot_node agent_node; do
 done
 OUT="${OUT:-$ROOT/out/$SCENARIO}"
 mkdir -p "$OUT/logs" || die "cannot create $OUT/logs"
-rm -f "$OUT/logs/pids" "$OUT/trajectory.csv" "$OUT/summary.json" "$OUT/run.mcap" "$OUT/trajectories.svg" \
+rm -f "$OUT/logs/pids" "$OUT/trajectory.csv" "$OUT/summary.json" "$OUT/run.mcap" "$OUT"/run_*.mcap "$OUT/trajectories.svg" \
     "$OUT/formation_errors.svg" "$OUT/positions.svg" "$OUT"/logs/*.log
 
 if [ "$NETWORK" = 0 ] && [ -z "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" ] && [ -z "${ROS_LOCALHOST_ONLY:-}" ]; then

@@ -12,7 +12,10 @@
 //!   zstd C sources with `cc`, no system library) with message indexes, chunk indexes,
 //!   statistics and summary offsets, so readers can seek. The chunk indexes stay in memory
 //!   until the summary is written at the end, one per chunk with an offset per channel: the
-//!   one part of the recorder that grows with the run (see [`CHUNK_SIZE`]);
+//!   one part of the recorder that grows with the run (see [`CHUNK_SIZE`]). A split recording
+//!   ([`Recorder::create_split`], rosbag2's `--max-bag-duration`) bounds it: every `S` seconds
+//!   of log time the file is finished (summary written, indexes freed) and the next one begun,
+//!   `run_0.mcap`, `run_1.mcap`, ..., each a complete MCAP with every schema and channel;
 //! * written on its own thread ([`Recorder::spawn`] -> [`RecorderThread`]): the caller only
 //!   serializes (as the publisher does anyway) and queues the bytes, so compression and file
 //!   I/O are off the step's critical path. The queue is unbounded: no message is dropped.
@@ -103,9 +106,36 @@ impl<T> Channel<T> {
     }
 }
 
-/// An MCAP file being written (module documentation).
+/// A schema or a channel as added, replayed at the start of each file of a split recording.
+#[derive(Debug, Clone)]
+enum Def {
+    Schema {
+        id: u16,
+        name: &'static str,
+        data: &'static str,
+    },
+    Channel {
+        id: u16,
+        schema: u16,
+        topic: String,
+        metadata: BTreeMap<String, String>,
+    },
+}
+
+/// An MCAP recording being written (module documentation): one file, or one file per
+/// `split` nanoseconds of log time.
 pub struct Recorder {
+    /// The file being written.
     path: PathBuf,
+    /// The path given to [`Recorder::create_split`] (`DIR/run.mcap`): the files of a split
+    /// recording are named after it (`DIR/run_K.mcap`).
+    base: PathBuf,
+    split: Option<std::num::NonZeroU64>,
+    /// The log-time slot (`log_time / split`) of the file being written.
+    slot: u64,
+    /// The files finished so far and their sizes, in order.
+    finished: Vec<(PathBuf, u64)>,
+    defs: Vec<Def>,
     writer: Option<mcap::Writer<BufWriter<File>>>,
     schemas: BTreeMap<&'static str, u16>,
     topics: BTreeMap<String, &'static str>,
@@ -131,25 +161,79 @@ impl std::fmt::Debug for Recorder {
 /// of buffer, and the file is 2-4 % smaller (README, "Soak").
 pub const CHUNK_SIZE: u64 = 4 << 20;
 
+/// The MCAP writer of a new file at `path` (header written, profile `ros2`).
+fn open_writer(path: &Path) -> Result<mcap::Writer<BufWriter<File>>> {
+    let file = File::create(path)
+        .map_err(|e| Error::config(format!("{}: cannot create: {e}", path.display())))?;
+    mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(concat!(
+            "formation_ros ",
+            env!("CARGO_PKG_VERSION"),
+            " (mcap-rs)"
+        ))
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(CHUNK_SIZE))
+        .create(BufWriter::with_capacity(1 << 16, file))
+        .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))
+}
+
+/// Writes the summary section and the footer of `w`, flushes and syncs its file; its size.
+fn finish_writer(path: &Path, mut w: mcap::Writer<BufWriter<File>>) -> Result<u64> {
+    let err = |what: &str, e: &dyn std::fmt::Display| {
+        Error::runtime(format!("{}: {what}: {e}", path.display()))
+    };
+    w.finish()
+        .map_err(|e| err("cannot write the summary", &e))?;
+    let mut file = w.into_inner();
+    file.flush().map_err(|e| err("cannot write", &e))?;
+    let file = file
+        .into_inner()
+        .map_err(|e| err("cannot write", e.error()))?;
+    file.sync_all().map_err(|e| err("cannot sync", &e))?;
+    let len = file.metadata().map_err(|e| err("cannot stat", &e))?.len();
+    Ok(len)
+}
+
+/// The `k`-th file of a split recording named after `base`: `DIR/run.mcap` -> `DIR/run_K.mcap`
+/// (rosbag2's names).
+pub fn split_path(base: &Path, k: usize) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map_or_else(|| "run".to_string(), |s| s.to_string_lossy().into_owned());
+    let name = match base.extension() {
+        Some(ext) => format!("{stem}_{k}.{}", ext.to_string_lossy()),
+        None => format!("{stem}_{k}"),
+    };
+    base.with_file_name(name)
+}
+
 impl Recorder {
-    /// Creates (truncates) `path` and writes the MCAP header (profile `ros2`).
+    /// Creates (truncates) `path` and writes the MCAP header (profile `ros2`): one file.
     pub fn create(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref().to_path_buf();
-        let file = File::create(&path)
-            .map_err(|e| Error::config(format!("{}: cannot create: {e}", path.display())))?;
-        let writer = mcap::WriteOptions::new()
-            .profile("ros2")
-            .library(concat!(
-                "formation_ros ",
-                env!("CARGO_PKG_VERSION"),
-                " (mcap-rs)"
-            ))
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(CHUNK_SIZE))
-            .create(BufWriter::with_capacity(1 << 16, file))
-            .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))?;
+        Self::create_split(path, None)
+    }
+
+    /// As [`Recorder::create`]; with `split_ns`, a new file is begun whenever a message's log
+    /// time enters the next slot of `split_ns` nanoseconds (slots counted from log time 0), the
+    /// files named [`split_path`]`(path, 0, 1, ...)` (module documentation).
+    pub fn create_split(
+        path: impl AsRef<Path>,
+        split_ns: Option<std::num::NonZeroU64>,
+    ) -> Result<Self> {
+        let base = path.as_ref().to_path_buf();
+        let path = match split_ns {
+            Some(_) => split_path(&base, 0),
+            None => base.clone(),
+        };
+        let writer = open_writer(&path)?;
         Ok(Recorder {
             path,
+            base,
+            split: split_ns,
+            slot: 0,
+            finished: Vec::new(),
+            defs: Vec::new(),
             writer: Some(writer),
             schemas: BTreeMap::new(),
             topics: BTreeMap::new(),
@@ -157,6 +241,45 @@ impl Recorder {
             messages: 0,
             bytes: 0,
         })
+    }
+
+    /// The files finished so far with their sizes (all of them after [`Recorder::finish`]).
+    pub fn files(&self) -> &[(PathBuf, u64)] {
+        &self.finished
+    }
+
+    /// Finishes the file being written and begins the next one of a split recording with
+    /// every schema and channel added so far, under the same ids.
+    fn next_file(&mut self) -> Result<()> {
+        let Some(w) = self.writer.take() else {
+            return Err(self.io_error("next file", "the recording is already finished"));
+        };
+        let size = finish_writer(&self.path, w)?;
+        self.finished.push((self.path.clone(), size));
+        self.path = split_path(&self.base, self.finished.len());
+        let mut w = open_writer(&self.path)?;
+        for def in &self.defs {
+            let (want, got) = match def {
+                Def::Schema { id, name, data } => {
+                    (*id, w.add_schema(name, "ros2msg", data.as_bytes()))
+                }
+                Def::Channel {
+                    id,
+                    schema,
+                    topic,
+                    metadata,
+                } => (*id, w.add_channel(*schema, topic, "cdr", metadata)),
+            };
+            let got = got.map_err(|e| self.io_error("cannot write a schema or channel", e))?;
+            if got != want {
+                return Err(self.io_error(
+                    "cannot repeat the channels",
+                    format!("id {got} instead of {want}"),
+                ));
+            }
+        }
+        self.writer = Some(w);
+        Ok(())
     }
 
     /// The file.
@@ -202,6 +325,11 @@ impl Recorder {
                         .add_schema(T::TYPE_NAME, "ros2msg", T::DEFINITION.as_bytes());
                 let id = r.map_err(|e| self.io_error("cannot write a schema", e))?;
                 self.schemas.insert(T::TYPE_NAME, id);
+                self.defs.push(Def::Schema {
+                    id,
+                    name: T::TYPE_NAME,
+                    data: T::DEFINITION,
+                });
                 id
             }
         };
@@ -210,6 +338,12 @@ impl Recorder {
         let r = self.writer()?.add_channel(schema, topic, "cdr", &metadata);
         let id = r.map_err(|e| self.io_error("cannot write a channel", e))?;
         self.topics.insert(topic.to_string(), T::TYPE_NAME);
+        self.defs.push(Def::Channel {
+            id,
+            schema,
+            topic: topic.to_string(),
+            metadata,
+        });
         Ok(Channel {
             id,
             topic: topic.to_string(),
@@ -243,6 +377,13 @@ impl Recorder {
         publish_time_ns: u64,
         data: &[u8],
     ) -> Result<()> {
+        if let Some(every) = self.split {
+            let slot = log_time_ns / every.get();
+            if slot > self.slot && self.writer.is_some() {
+                self.next_file()?;
+                self.slot = slot;
+            }
+        }
         let header = mcap::records::MessageHeader {
             channel_id: id,
             sequence: self.sequence,
@@ -269,26 +410,15 @@ impl Recorder {
         self.write_bytes(channel, log_time_ns, publish_time_ns, &data)
     }
 
-    /// Writes the summary section and the footer, flushes and syncs the file. Returns the file
-    /// size in bytes.
+    /// Writes the summary section and the footer, flushes and syncs the file being written.
+    /// Returns the size in bytes of the recording (every file of a split one, [`Recorder::files`]).
     pub fn finish(&mut self) -> Result<u64> {
-        let Some(mut w) = self.writer.take() else {
+        let Some(w) = self.writer.take() else {
             return Err(self.io_error("finish", "the recording is already finished"));
         };
-        w.finish()
-            .map_err(|e| self.io_error("cannot write the summary", e))?;
-        let mut file = w.into_inner();
-        file.flush().map_err(|e| self.io_error("cannot write", e))?;
-        let file = file
-            .into_inner()
-            .map_err(|e| self.io_error("cannot write", e.error()))?;
-        file.sync_all()
-            .map_err(|e| self.io_error("cannot sync", e))?;
-        let len = file
-            .metadata()
-            .map_err(|e| self.io_error("cannot stat", e))?
-            .len();
-        Ok(len)
+        let size = finish_writer(&self.path, w)?;
+        self.finished.push((self.path.clone(), size));
+        Ok(self.finished.iter().map(|(_, b)| b).sum())
     }
 }
 
@@ -312,6 +442,7 @@ pub struct RecorderThread {
     topics: BTreeMap<u16, std::sync::Arc<str>>,
     messages: u64,
     bytes: u64,
+    files: Vec<(PathBuf, u64)>,
 }
 
 impl std::fmt::Debug for RecorderThread {
@@ -360,11 +491,18 @@ impl Recorder {
             topics: BTreeMap::new(),
             messages: 0,
             bytes: 0,
+            files: Vec::new(),
         })
     }
 }
 
 impl RecorderThread {
+    /// The files written and their sizes, in order, once [`RecorderThread::finish`]ed (one,
+    /// or those of a split recording).
+    pub fn files(&self) -> &[(PathBuf, u64)] {
+        &self.files
+    }
+
     /// The file.
     pub fn path(&self) -> &Path {
         &self.path
@@ -431,9 +569,14 @@ impl RecorderThread {
     pub fn finish(&mut self) -> Result<u64> {
         self.tx = None;
         match self.handle.take().map(|h| h.join()) {
-            Some(Ok((mut rec, Ok(())))) => rec.finish(),
+            Some(Ok((mut rec, Ok(())))) => {
+                let r = rec.finish();
+                self.files = rec.files().to_vec();
+                r
+            }
             Some(Ok((mut rec, Err(e)))) => {
                 let _ = rec.finish();
+                self.files = rec.files().to_vec();
                 Err(e)
             }
             Some(Err(_)) => Err(Error::runtime(format!(
@@ -522,6 +665,83 @@ mod tests {
         assert_eq!(xs, (0..5000).map(|k| k as f64).collect::<Vec<_>>());
         assert!(t.finish().is_err(), "finished once");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_split_recording_is_complete_files_by_log_time_slot() {
+        let dir = std::env::temp_dir().join(format!("bag-split-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let base = dir.join("run.mcap");
+        let split = std::num::NonZeroU64::new(1_000_000_000);
+        let mut rec = Recorder::create_split(&base, split).unwrap();
+        let a = rec
+            .channel::<Vector3Stamped>("/a", &crate::qos::LOCKSTEP)
+            .unwrap();
+        let b = rec
+            .channel::<formation_msgs::Clock>("/clock", &crate::qos::CLOCK)
+            .unwrap();
+        let mut t = rec.spawn().unwrap();
+        // 0.01 s steps over 3.5 s: slots 0, 1, 2, 3
+        for k in 0..350u64 {
+            let ns = k * 10_000_000;
+            let m = Vector3Stamped {
+                header: formation_msgs::Header::world(Time::new(0, 0)),
+                vector: Vector3::new(k as f64, 0.0, 0.0),
+            };
+            t.write(&a, ns, ns, &m).unwrap();
+            t.write(&b, ns, ns, &formation_msgs::Clock::default())
+                .unwrap();
+        }
+        let total = t.finish().unwrap();
+        let files = t.files().to_vec();
+        let names: Vec<String> = files
+            .iter()
+            .map(|(p, _)| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            ["run_0.mcap", "run_1.mcap", "run_2.mcap", "run_3.mcap"]
+        );
+        assert!(!base.exists(), "no unsplit file");
+        assert_eq!(total, files.iter().map(|(_, b)| b).sum::<u64>());
+        let mut xs = Vec::new();
+        for (i, (path, size)) in files.iter().enumerate() {
+            let data = std::fs::read(path).unwrap();
+            assert_eq!(*size, data.len() as u64);
+            let summary = mcap::Summary::read(&data).unwrap().expect("a summary");
+            let stats = summary.stats.unwrap();
+            let want = if i == 3 { 50 } else { 100 };
+            assert_eq!(stats.message_count, 2 * want, "{}", path.display());
+            assert_eq!(stats.message_start_time, i as u64 * 1_000_000_000);
+            let mut topics: Vec<(u16, &str)> = summary
+                .channels
+                .values()
+                .map(|c| (c.id, c.topic.as_str()))
+                .collect();
+            topics.sort();
+            assert_eq!(
+                topics,
+                [(a.id, "/a"), (b.id, "/clock")],
+                "every channel in every file"
+            );
+            for m in mcap::MessageStream::new(&data).unwrap() {
+                let m = m.unwrap();
+                if m.channel.topic == "/a" {
+                    xs.push(decode_cdr::<Vector3Stamped>(&m.data).unwrap().vector.x);
+                }
+            }
+        }
+        assert_eq!(xs, (0..350).map(|k| k as f64).collect::<Vec<_>>());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn split_files_are_named_as_rosbag2_names_them() {
+        assert_eq!(
+            split_path(Path::new("/o/run.mcap"), 3),
+            PathBuf::from("/o/run_3.mcap")
+        );
+        assert_eq!(split_path(Path::new("bag"), 0), PathBuf::from("bag_0"));
     }
 
     #[test]

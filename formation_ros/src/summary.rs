@@ -5,15 +5,15 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-/// The recording's figures (`run.mcap`).
+/// The recording's figures (`run.mcap`, or `run_0.mcap`, `run_1.mcap`, ... when split).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RecordingSummary {
-    /// File name in the output directory.
-    pub file: String,
+    /// File names in the output directory, in order (one unless the recording is split).
+    pub files: Vec<String>,
     /// Messages written.
     pub messages: u64,
-    /// File size, bytes.
+    /// Size of the files together, bytes.
     pub bytes: u64,
     /// CDR payload bytes.
     pub payload_bytes: u64,

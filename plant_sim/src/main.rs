@@ -20,7 +20,9 @@
 //! message the plant publishes (clock, measurements, steering point, odometry, markers) and
 //! every message it receives (each agent's `cmd_accel`, the pilot's steering command) goes to
 //! `<out>/run.mcap` (`formation_ros::bag`: ros2 profile, CDR bytes as published, log and
-//! publish times in simulated ns; received messages are logged at the step they arrived in).
+//! publish times in simulated ns; received messages are logged at the step they arrived in),
+//! or with `--record-split S` to `<out>/run_0.mcap`, `run_1.mcap`, ..., one per S seconds of
+//! simulated time.
 //! At the end, `trajectories.svg`, `formation_errors.svg` and `positions.svg`
 //! (`formation_ros::plot`) are drawn from the recorded steps. On Ctrl-C or a stalled step the
 //! files are still completed (CSV flushed, MCAP summary written, figures drawn).
@@ -74,6 +76,8 @@ formation_ros::typed_settings! {
         out: String = "",
         /// record every published and received message to <out>/run.mcap
         record: bool = "true",
+        /// split the recording: a new file every this many s of simulated time, <out>/run_0.mcap, run_1.mcap, ... (rosbag2's --max-bag-duration; bounds the recorder's memory in long runs); 0: one file
+        record_split: f64 = "0",
         /// real-time mode: step on the wall clock, hold the last commands (default: lockstep)
         realtime: bool = "false",
         /// real time: a command older than this (s) is replaced by the brake; 0 = 5 sample periods
@@ -567,6 +571,8 @@ struct PlantConfig {
     odom_every: u64,
     markers_every: u64,
     tf_every: u64,
+    /// New recording file every this many ns of log time.
+    record_split: Option<std::num::NonZeroU64>,
     rules: PlantRules,
     silence: Option<(usize, usize, f64, f64)>,
 }
@@ -645,9 +651,21 @@ fn validate(
             )))
         }
     };
+    let record_split = match s.record_split {
+        0.0 => None,
+        v if v.is_finite() && v >= dt && v <= 1e9 => {
+            std::num::NonZeroU64::new((v * 1e9).round() as u64)
+        }
+        v => {
+            return Err(Error::config(format!(
+                "record_split must be 0 (one file) or in [{dt}, 1e9] s (at least a sample period), got {v}"
+            )))
+        }
+    };
     Ok(PlantConfig {
         steps,
         tf_every,
+        record_split,
         duration,
         odom_every: match s.odom_every {
             -1 => n.div_ceil(ODOM_PER_STEP) as u64,
@@ -740,7 +758,10 @@ async fn run() -> Result<()> {
     }
     // the recording's file is created before DDS starts, so a bad path fails at once
     let recorder = match &out.dir {
-        Some(dir) if s.record => Some(Recorder::create(dir.join("run.mcap"))?),
+        Some(dir) if s.record => Some(Recorder::create_split(
+            dir.join("run.mcap"),
+            cfg.record_split,
+        )?),
         _ => None,
     };
 
@@ -1012,14 +1033,32 @@ async fn run() -> Result<()> {
         let size = bag.rec.finish()?;
         let finish = t.elapsed().as_secs_f64();
         let seconds = bag.seconds;
+        let names: Vec<String> = bag
+            .rec
+            .files()
+            .iter()
+            .map(|(p, _)| {
+                p.file_name()
+                    .map_or_else(String::new, |f| f.to_string_lossy().into_owned())
+            })
+            .collect();
+        let what = match bag.rec.files() {
+            [(one, _)] => one.display().to_string(),
+            many => format!(
+                "{} files {} ... {}",
+                many.len(),
+                many.first()
+                    .map_or_else(String::new, |(p, _)| p.display().to_string()),
+                names.last().cloned().unwrap_or_default()
+            ),
+        };
         log.info(&format!(
-            "wrote {} ({} messages, {size} bytes; {seconds:.3} s on the step loop, {finish:.3} s waiting for the writer at the end)",
-            bag.rec.path().display(),
+            "wrote {what} ({} messages, {size} bytes; {seconds:.3} s on the step loop, {finish:.3} s waiting for the writer at the end)",
             bag.rec.messages()
         ));
-        files.push("run.mcap".into());
+        files.extend(names.iter().cloned());
         recording = Some(RecordingSummary {
-            file: "run.mcap".into(),
+            files: names,
             messages: bag.rec.messages(),
             bytes: size,
             payload_bytes: bag.rec.payload_bytes(),

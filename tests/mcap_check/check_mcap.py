@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """Independent check of a plant_sim run directory (tests/mcap_check/run.sh runs it).
 
-Opens <dir>/run.mcap with the PyPI `mcap` reader and decodes every message with
-`mcap-ros2-support` (its own ros2msg parser and CDR decoder, from the schema text in the
-file), then checks against <dir>/trajectory.csv and <dir>/summary.json:
+Opens <dir>/run.mcap (or, with `--split S`, the split recording run_0.mcap, run_1.mcap, ...
+that summary.json lists, each file holding the log times of one S-second slot) with the PyPI
+`mcap` reader and decodes every message with `mcap-ros2-support` (its own ros2msg parser and
+CDR decoder, from the schema text in each file), then checks against <dir>/trajectory.csv and
+<dir>/summary.json (counts and values over the files together):
 
 * header profile `ros2`; every schema `ros2msg` named pkg/msg/Name, every channel `cdr` with
   `offered_qos_profiles`; a summary section with statistics and chunk indexes; zstd chunks;
@@ -50,6 +52,8 @@ def main():
     ap.add_argument("--markers-every", type=int, default=10)
     ap.add_argument("--tf-every", type=int, default=5,
                     help="steps between /tf messages (plant_sim's tf_rate 20 Hz at dt 0.01 s)")
+    ap.add_argument("--split", type=float, default=0.0,
+                    help="plant_sim's record_split, s (0: one file run.mcap)")
     a = ap.parse_args()
     d = Path(a.dir)
     summary = json.loads((d / "summary.json").read_text())
@@ -57,9 +61,21 @@ def main():
     dof = summary["dof"]
     steps = summary["steps"]
     dt_ns = round(summary["dt"] * 1e9)
+    if a.split > 0:
+        split_ns = round(a.split * 1e9)
+        slots = steps * dt_ns // split_ns + 1
+        bags = [f"run_{k}.mcap" for k in range(slots)]
+    else:
+        split_ns = None
+        bags = ["run.mcap"]
     check("summary lists the files", all(f in summary.get("files", []) for f in
-          ["trajectory.csv", "run.mcap", "trajectories.svg", "formation_errors.svg",
+          ["trajectory.csv", *bags, "trajectories.svg", "formation_errors.svg",
            "positions.svg", "summary.json"]), str(summary.get("files")))
+    check("summary's recording files", summary["recording"]["files"] == bags,
+          f'{summary["recording"]["files"]} != {bags}')
+    sizes = sum((d / b).stat().st_size for b in bags if (d / b).exists())
+    check("summary's recording size is the files'", summary["recording"]["bytes"] == sizes,
+          f'{summary["recording"]["bytes"]} != {sizes}')
 
     # ---- CSV: (t_ns, agent) -> row
     rows = {}
@@ -70,80 +86,92 @@ def main():
             rows[(k, int(row["agent"]))] = {key: float(v) for key, v in row.items()}
     axes = "xyz"[:dof]
 
-    # ---- MCAP
-    with open(d / "run.mcap", "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        header = reader.get_header()
-        check("profile ros2", header.profile == "ros2", header.profile)
-        summ = reader.get_summary()
-        check("summary section with statistics and chunk indexes",
-              summ is not None and summ.statistics is not None and len(summ.chunk_indexes) > 0)
-        comp = sorted({c.compression for c in summ.chunk_indexes})
-        check("chunks zstd-compressed (decoded by the zstandard package)", comp == ["zstd"],
-              str(comp))
-        for s in summ.schemas.values():
-            check(f"schema {s.name}", s.encoding == "ros2msg"
-                  and re.fullmatch(r"[a-z][a-z0-9_]*/msg/[A-Za-z0-9]+", s.name) is not None
-                  and len(s.data) > 0, f"{s.name} {s.encoding}")
-        bad = [c.topic for c in summ.channels.values()
-               if c.message_encoding != "cdr" or "offered_qos_profiles" not in c.metadata]
-        check("channels: cdr with offered_qos_profiles", not bad, str(bad))
-        types = {c.topic: summ.schemas[c.schema_id].name for c in summ.channels.values()}
+    # ---- MCAP: each file complete (header, schemas, channels, summary), the counts and values
+    # over all of them
+    counts = Counter()
+    last_log = -1
+    monotone = True
+    on_grid = True
+    stamp_ok = True
+    in_slot = True
+    mism = []
+    compared = 0
+    types = None
+    for slot, bag in enumerate(bags):
+        with open(d / bag, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            header = reader.get_header()
+            check(f"{bag}: profile ros2", header.profile == "ros2", header.profile)
+            summ = reader.get_summary()
+            check(f"{bag}: summary section with statistics and chunk indexes",
+                  summ is not None and summ.statistics is not None and len(summ.chunk_indexes) > 0)
+            comp = sorted({c.compression for c in summ.chunk_indexes})
+            check(f"{bag}: chunks zstd-compressed (decoded by the zstandard package)",
+                  comp == ["zstd"], str(comp))
+            for s in summ.schemas.values():
+                check(f"{bag}: schema {s.name}", s.encoding == "ros2msg"
+                      and re.fullmatch(r"[a-z][a-z0-9_]*/msg/[A-Za-z0-9]+", s.name) is not None
+                      and len(s.data) > 0, f"{s.name} {s.encoding}")
+            bad = [c.topic for c in summ.channels.values()
+                   if c.message_encoding != "cdr" or "offered_qos_profiles" not in c.metadata]
+            check(f"{bag}: channels: cdr with offered_qos_profiles", not bad, str(bad))
+            these = {c.topic: summ.schemas[c.schema_id].name for c in summ.channels.values()}
+            if types is None:
+                types = these
+            check(f"{bag}: the same channels as the first file", these == types)
 
-        counts = Counter()
-        last_log = -1
-        monotone = True
-        on_grid = True
-        stamp_ok = True
-        mism = []
-        compared = 0
-        for schema, channel, message, msg in reader.iter_decoded_messages(log_time_order=False):
-            t = channel.topic
-            counts[t] += 1
-            if message.log_time < last_log:
-                monotone = False
-            last_log = message.log_time
-            if message.log_time % dt_ns != 0:
-                on_grid = False
-            k = message.log_time // dt_ns
-            published = not t.endswith("/cmd_accel") and t != "/formation/steering"
-            if published:
-                st = msg.clock if t == "/clock" else (
-                    msg.markers[0].header if t == "/formation/markers" else
-                    msg.transforms[0].header if t == "/tf" else msg.header)
-                ns = st.sec * 1_000_000_000 + st.nanosec if t == "/clock" else stamp_ns(st)
-                if ns != message.log_time or message.publish_time != message.log_time:
-                    stamp_ok = False
-            m = re.fullmatch(r"/agent_(\d+)/(odom|cmd_accel)", t)
-            if m:
-                i = int(m.group(1))
-                row = rows.get((k, i))
-                if row is None:
-                    mism.append(f"{t} at step {k}: no CSV row")
-                    continue
-                if m.group(2) == "odom":
-                    p = msg.pose.pose.position
-                    v = msg.twist.twist.linear
-                    pairs = [(getattr(p, ax), row["p" + ax]) for ax in axes] + \
-                            [(getattr(v, ax), row["v" + ax]) for ax in axes]
-                else:
-                    if stamp_ns(msg.header) != k * dt_ns:
-                        mism.append(f"{t} stamped {stamp_ns(msg.header)} logged at step {k}")
-                    u = msg.accel.linear
-                    pairs = [(getattr(u, ax), row["u" + ax]) for ax in axes]
-                for got, want in pairs:
-                    compared += 1
-                    if not abs(got - want) <= TOL:
-                        mism.append(f"{t} at step {k}: {got!r} != {want!r}")
-        check("log times non-decreasing", monotone)
-        check("log times on the k*dt grid", on_grid)
-        check("published stamps equal log and publish times", stamp_ok)
-        check(f"odom and cmd_accel equal trajectory.csv to {TOL} ({compared} values)",
-              not mism and compared == 2 * (steps + 1) * n * dof + (steps + 1) * n * dof,
-              "; ".join(mism[:5]) + f" (compared {compared})")
-        total = sum(counts.values())
-        check("statistics message count", summ.statistics.message_count == total,
-              f"{summ.statistics.message_count} != {total}")
+            in_file = 0
+            for schema, channel, message, msg in reader.iter_decoded_messages(log_time_order=False):
+                in_file += 1
+                t = channel.topic
+                counts[t] += 1
+                if message.log_time < last_log:
+                    monotone = False
+                last_log = message.log_time
+                if split_ns is not None and message.log_time // split_ns != slot:
+                    in_slot = False
+                if message.log_time % dt_ns != 0:
+                    on_grid = False
+                k = message.log_time // dt_ns
+                published = not t.endswith("/cmd_accel") and t != "/formation/steering"
+                if published:
+                    st = msg.clock if t == "/clock" else (
+                        msg.markers[0].header if t == "/formation/markers" else
+                        msg.transforms[0].header if t == "/tf" else msg.header)
+                    ns = st.sec * 1_000_000_000 + st.nanosec if t == "/clock" else stamp_ns(st)
+                    if ns != message.log_time or message.publish_time != message.log_time:
+                        stamp_ok = False
+                m = re.fullmatch(r"/agent_(\d+)/(odom|cmd_accel)", t)
+                if m:
+                    i = int(m.group(1))
+                    row = rows.get((k, i))
+                    if row is None:
+                        mism.append(f"{t} at step {k}: no CSV row")
+                        continue
+                    if m.group(2) == "odom":
+                        p = msg.pose.pose.position
+                        v = msg.twist.twist.linear
+                        pairs = [(getattr(p, ax), row["p" + ax]) for ax in axes] + \
+                                [(getattr(v, ax), row["v" + ax]) for ax in axes]
+                    else:
+                        if stamp_ns(msg.header) != k * dt_ns:
+                            mism.append(f"{t} stamped {stamp_ns(msg.header)} logged at step {k}")
+                        u = msg.accel.linear
+                        pairs = [(getattr(u, ax), row["u" + ax]) for ax in axes]
+                    for got, want in pairs:
+                        compared += 1
+                        if not abs(got - want) <= TOL:
+                            mism.append(f"{t} at step {k}: {got!r} != {want!r}")
+            check(f"{bag}: statistics message count", summ.statistics.message_count == in_file,
+                  f"{summ.statistics.message_count} != {in_file}")
+    check("log times non-decreasing", monotone)
+    check("log times on the k*dt grid", on_grid)
+    if split_ns is not None:
+        check(f"each file holds the log times of its {a.split} s slot", in_slot)
+    check("published stamps equal log and publish times", stamp_ok)
+    check(f"odom and cmd_accel equal trajectory.csv to {TOL} ({compared} values)",
+          not mism and compared == 2 * (steps + 1) * n * dof + (steps + 1) * n * dof,
+          "; ".join(mism[:5]) + f" (compared {compared})")
 
     rel = sorted(t for t in types if "/relative_position/" in t)
     expected = {"/clock": steps + 1, "/formation/steering_point": steps + 1,

@@ -10,7 +10,9 @@
 #    launch_scripts/run_formation.sh), output in $OUT;
 # 3. tests/mcap_check/check_mcap.py: schemas, channels, counts, times, every message decoded
 #    and compared with trajectory.csv to 1e-12, the SVG figures parsed. Its last line is the
-#    verdict ("mcap_check: N passed, M failed"); exit status 1 on any failure.
+#    verdict ("mcap_check: N passed, M failed"); exit status 1 on any failure;
+# 4. the same run with a split recording (plant_sim --record-split 2: run_0.mcap, run_1.mcap,
+#    run_2.mcap, each file complete and holding its 2 s of log time), checked the same way.
 set -uo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -48,4 +50,15 @@ tests/e2e/run.sh --netns launch_scripts/run_formation.sh --scenario sim1 --durat
     || { tail -n 20 "$OUT/launch.log" >&2; die "the run failed; see $OUT/launch.log"; }
 
 # ---- 3. independent reader -------------------------------------------------------------------
-"$VENV/bin/python" "$ROOT/tests/mcap_check/check_mcap.py" --dir "$OUT"
+"$VENV/bin/python" "$ROOT/tests/mcap_check/check_mcap.py" --dir "$OUT" || exit 1
+
+# ---- 4. a split recording --------------------------------------------------------------------
+SPLIT_OUT="$OUT-split"
+rm -rf "$SPLIT_OUT" && mkdir -p "$SPLIT_OUT" || die "cannot create $SPLIT_OUT"
+echo "mcap_check: the same run recorded in files of 2 s (--record-split 2) -> $SPLIT_OUT"
+tests/e2e/run.sh --netns launch_scripts/run_formation.sh --scenario sim1 --duration "$DURATION" \
+    --plant-args "--record-split 2" --out "$SPLIT_OUT" >"$SPLIT_OUT/launch.log" 2>&1 \
+    || { tail -n 20 "$SPLIT_OUT/launch.log" >&2; die "the split run failed; see $SPLIT_OUT/launch.log"; }
+cmp -s "$OUT/trajectory.csv" "$SPLIT_OUT/trajectory.csv" \
+    || die "the split run's trajectory.csv differs from the first run's"
+"$VENV/bin/python" "$ROOT/tests/mcap_check/check_mcap.py" --dir "$SPLIT_OUT" --split 2

@@ -380,6 +380,11 @@ fn bad_config_gains_and_agent_index_are_refused_clearly() {
         ("plant_sim", vec!["--bogus"], vec!["--bogus"]),
         (
             "plant_sim",
+            vec!["--config", cfg, "--record-split", "-1"],
+            vec!["record_split", "got -1"],
+        ),
+        (
+            "plant_sim",
             vec!["--config", cfg, "--out", blocked],
             vec![&blocked_mcap, "cannot create"],
         ),
