@@ -5,7 +5,11 @@
 # network namespace. Every 10 s the resident memory (VmRSS) of every process is sampled into
 # <out>/rss.tsv. At the end it prints, per process, the resident memory after the first minute
 # and at the end and its growth, and every counter of the run that is not zero (plant_sim's
-# summary.json and each agent's exit stats).
+# summary.json and each agent's exit stats). "After the first minute" is the highest sample of
+# the second minute (60 to 120 s), "at the end" the highest of the minute before the last 10 s
+# (in those the nodes stop: timeouts logged, plant_sim draws its figures): plant_sim's memory
+# drops for a moment when a recording file is finished, and a single sample taken then would
+# make any later one look like growth.
 #
 # Verdict (exit status 0 when both hold): resident memory flat (growth after the first minute
 # under 1 % for every process), and no fault counted: at the end every counter is 0 but the
@@ -14,19 +18,23 @@
 # as of its last input (`counters_at_last_input` of its exit stats): the sensor and steering
 # timeouts it counts once the plant has stopped are the end of the run (both are printed).
 #
+# The recording is split into files of 60 s (plant_sim --record-split 60, as a long ros2 bag
+# record is split with --max-bag-duration): one indexed MCAP file holds an index per chunk in
+# memory until it is finished, which grows with the run. --plant-args replaces that default.
+#
 #   scripts/soak.sh [--seconds S] [--out DIR] [--plant-args "..."]   (e.g. "--record false")
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 SECONDS_RUN=600
 OUT="$ROOT/target/soak"
-PLANT_ARGS=""
+PLANT_ARGS="--record-split 60"
 while [ $# -gt 0 ]; do
     case "$1" in
         --seconds) SECONDS_RUN="${2:?}"; shift 2 ;;
         --out) OUT="${2:?}"; shift 2 ;;
         --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
-        -h|--help) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,/^[^#]/p' "$0" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "soak: unknown argument \`$1\`" >&2; exit 2 ;;
     esac
 done
@@ -62,11 +70,13 @@ status=$?
 
 echo "Soak: N = 20 real time at 100 Hz for $SECONDS_RUN s (4 agent processes of 5), $(nproc) cores, load average at the end $(cut -d' ' -f1-3 /proc/loadavg)"
 echo
-echo "| process | RSS after 60 s | RSS at the end | growth |"
+echo "| process | RSS after the first minute (max of 60-120 s) | RSS at the end (max of the minute before the last 10 s) | growth |"
 echo "|---|---|---|---|"
 flat=1
+end=$(awk -F'\t' '$1>e{e=$1} END{print e+0}' "$OUT/rss.tsv")
 for name in $(cut -f2 "$OUT/rss.tsv" | sort -u); do
-    read -r first last < <(awk -F'\t' -v n="$name" '$2==n && $1>=60 && !f {f=$3} $2==n {l=$3} END{print f+0, l+0}' "$OUT/rss.tsv")
+    read -r first last < <(awk -F'\t' -v n="$name" -v e="$end" '$2==n && $1>=60 && $1<120 && $3>f {f=$3}
+        $2==n && $1>e-70 && $1<=e-10 && $3>l {l=$3} END{print f+0, l+0}' "$OUT/rss.tsv")
     g=$(awk -v a="$first" -v b="$last" 'BEGIN{ if (a>0) printf "%.2f", 100*(b-a)/a; else print "n/a" }')
     echo "| $name | $((first / 1024)) MiB ($first kB) | $((last / 1024)) MiB ($last kB) | $g % |"
     awk -v g="$g" 'BEGIN{exit !(g != "n/a" && g < 1)}' || flat=0

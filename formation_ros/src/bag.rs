@@ -173,6 +173,11 @@ fn open_writer(path: &Path) -> Result<mcap::Writer<BufWriter<File>>> {
             " (mcap-rs)"
         ))
         .compression(Some(mcap::Compression::Zstd))
+        // zstd on the writer thread itself: the mcap crate's default is zstd's multithreaded
+        // mode with a worker per physical CPU, which took 50 MB of heap (42 MB of it at each
+        // file's first chunk), added threads beside the step loop and DDS, and let the
+        // resident memory creep up as its job buffers were reallocated (README, "Soak")
+        .compression_threads(0)
         .chunk_size(Some(CHUNK_SIZE))
         .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))
@@ -422,22 +427,40 @@ impl Recorder {
     }
 }
 
-/// One message for the writer thread.
-struct Queued {
+/// Bytes of queued messages at which [`RecorderThread`] hands its batch to the writer thread.
+const BATCH_BYTES: usize = 64 << 10;
+
+/// One message of a [`Batch`].
+struct Item {
     channel: u16,
     topic: std::sync::Arc<str>,
     log_time_ns: u64,
     publish_time_ns: u64,
+    len: usize,
+}
+
+/// Messages for the writer thread, queued together, their bytes back to back in `data`. The
+/// writer thread hands each batch back emptied and the caller fills it again: in a long run no
+/// memory passes from one thread to the other and none is allocated once the batches in
+/// circulation suffice. (Queueing each message in its own allocation, freed by the writer
+/// thread, let a real-time N = 20 plant_sim's resident memory creep up by about 2 kB/s with
+/// its live heap flat: README, "Soak".)
+#[derive(Default)]
+struct Batch {
+    items: Vec<Item>,
     data: Vec<u8>,
 }
 
 /// A [`Recorder`] writing on its own thread (module documentation): [`RecorderThread::write`]
-/// serializes on the caller's thread and queues; the thread compresses and writes; the first
-/// write error stops the thread and is returned by every later write and by
-/// [`RecorderThread::finish`].
+/// serializes on the caller's thread and queues, in batches of [`BATCH_BYTES`]; the thread
+/// compresses and writes; the first write error stops the thread and is returned by a later
+/// write (the one that hands over the next batch) and by [`RecorderThread::finish`].
 pub struct RecorderThread {
     path: PathBuf,
-    tx: Option<std::sync::mpsc::Sender<Queued>>,
+    tx: Option<std::sync::mpsc::Sender<Batch>>,
+    /// Batches the writer thread has emptied.
+    spare: std::sync::mpsc::Receiver<Batch>,
+    batch: Batch,
     handle: Option<std::thread::JoinHandle<(Recorder, Result<()>)>>,
     topics: BTreeMap<u16, std::sync::Arc<str>>,
     messages: u64,
@@ -459,22 +482,32 @@ impl Recorder {
     /// added from the thread).
     pub fn spawn(self) -> Result<RecorderThread> {
         let path = self.path.clone();
-        let (tx, rx) = std::sync::mpsc::channel::<Queued>();
+        let (tx, rx) = std::sync::mpsc::channel::<Batch>();
+        let (back, spare) = std::sync::mpsc::channel::<Batch>();
         let mut rec = self;
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
-                for q in rx {
-                    let r = rec.write_raw(
-                        q.channel,
-                        &q.topic,
-                        q.log_time_ns,
-                        q.publish_time_ns,
-                        &q.data,
-                    );
-                    if let Err(e) = r {
-                        return (rec, Err(e));
+                for mut b in rx {
+                    let mut at = 0;
+                    for it in &b.items {
+                        let data = &b.data[at..at + it.len];
+                        at += it.len;
+                        let r = rec.write_raw(
+                            it.channel,
+                            &it.topic,
+                            it.log_time_ns,
+                            it.publish_time_ns,
+                            data,
+                        );
+                        if let Err(e) = r {
+                            return (rec, Err(e));
+                        }
                     }
+                    b.items.clear();
+                    b.data.clear();
+                    // the caller may be gone (finishing): the batch is then simply dropped
+                    let _ = back.send(b);
                 }
                 (rec, Ok(()))
             })
@@ -487,6 +520,8 @@ impl Recorder {
         Ok(RecorderThread {
             path,
             tx: Some(tx),
+            spare,
+            batch: Batch::default(),
             handle: Some(handle),
             topics: BTreeMap::new(),
             messages: 0,
@@ -534,24 +569,38 @@ impl RecorderThread {
             .entry(channel.id)
             .or_insert_with(|| channel.topic.as_str().into())
             .clone();
-        let len = data.len() as u64;
-        let sent = self.tx.as_ref().is_some_and(|tx| {
-            tx.send(Queued {
-                channel: channel.id,
-                topic,
-                log_time_ns,
-                publish_time_ns,
-                data,
-            })
-            .is_ok()
+        if self.tx.is_none() {
+            return Err(self.stop_error());
+        }
+        self.batch.items.push(Item {
+            channel: channel.id,
+            topic,
+            log_time_ns,
+            publish_time_ns,
+            len: data.len(),
         });
-        if !sent {
+        self.batch.data.extend_from_slice(&data);
+        self.messages += 1;
+        self.bytes += data.len() as u64;
+        if self.batch.data.len() >= BATCH_BYTES && !self.hand_over() {
             // the thread stopped on an error: finish() returns it
             return Err(self.stop_error());
         }
-        self.messages += 1;
-        self.bytes += len;
         Ok(())
+    }
+
+    /// Hands the batch to the writer thread, taking an emptied one back when there is one.
+    /// False when the thread has stopped.
+    fn hand_over(&mut self) -> bool {
+        if self.batch.items.is_empty() {
+            return true;
+        }
+        let next = self.spare.try_recv().unwrap_or_else(|_| Batch {
+            items: Vec::with_capacity(self.batch.items.capacity()),
+            data: Vec::with_capacity(BATCH_BYTES + (BATCH_BYTES >> 2)),
+        });
+        let full = std::mem::replace(&mut self.batch, next);
+        self.tx.as_ref().is_some_and(|tx| tx.send(full).is_ok())
     }
 
     fn stop_error(&mut self) -> Error {
@@ -567,6 +616,8 @@ impl RecorderThread {
     /// Waits until every queued message is written, then writes the summary section and the
     /// footer, flushes and syncs the file ([`Recorder::finish`]). Returns the file size.
     pub fn finish(&mut self) -> Result<u64> {
+        // a stopped thread's error is returned below
+        let _ = self.hand_over();
         self.tx = None;
         match self.handle.take().map(|h| h.join()) {
             Some(Ok((mut rec, Ok(())))) => {
