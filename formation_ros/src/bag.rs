@@ -17,8 +17,9 @@
 //!   of log time the file is finished (summary written, indexes freed) and the next one begun,
 //!   `run_0.mcap`, `run_1.mcap`, ..., each a complete MCAP with every schema and channel;
 //! * written on its own thread ([`Recorder::spawn`] -> [`RecorderThread`]): the caller only
-//!   serializes (as the publisher does anyway) and queues the bytes, so compression and file
-//!   I/O are off the step's critical path. The queue is unbounded: no message is dropped.
+//!   serializes (as the publisher does anyway) and queues the bytes, in batches the thread
+//!   hands back for reuse, so compression (single-threaded zstd, on that thread) and file I/O
+//!   are off the step's critical path. The queue is unbounded: no message is dropped.
 //!
 //! Errors name the file. [`Recorder::finish`] writes the summary section and the footer and
 //! flushes the file; a recorder dropped without it leaves a file without summary (readable by
