@@ -1042,15 +1042,11 @@ async fn run() -> Result<()> {
                     .map_or_else(String::new, |f| f.to_string_lossy().into_owned())
             })
             .collect();
-        let what = match bag.rec.files() {
-            [(one, _)] => one.display().to_string(),
-            many => format!(
-                "{} files {} ... {}",
-                many.len(),
-                many.first()
-                    .map_or_else(String::new, |(p, _)| p.display().to_string()),
-                names.last().cloned().unwrap_or_default()
-            ),
+        let what = match (bag.rec.files(), names.last()) {
+            ([(first, _), _, ..], Some(last)) => {
+                format!("{} files {} ... {last}", names.len(), first.display())
+            }
+            _ => bag.rec.path().display().to_string(),
         };
         log.info(&format!(
             "wrote {what} ({} messages, {size} bytes; {seconds:.3} s on the step loop, {finish:.3} s waiting for the writer at the end)",
