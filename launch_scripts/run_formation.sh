@@ -25,7 +25,9 @@
 # NS/agent_<i>, NS/formation, so several formations share one ROS domain; /clock, /tf,
 # /rosout and /diagnostics stay global. --no-clock: plant_sim does not publish /clock (only
 # one plant_sim of a domain may). --wrap CMD starts every node as `CMD <name> <command...>`
-# (launch_scripts/run_multihost.sh puts each node in its host's network namespace this way).
+# (launch_scripts/run_multihost.sh puts each node in its host's network namespace this way);
+# the wrapper must exec the command (as nsenter does) or pass SIGTERM on to it: the script
+# signals the process it started, and a wrapper that ignores it leaves its node running.
 #
 # --respawn (ROS 2 launch's `respawn`): an agent process or the pilot that dies is started
 # again after --respawn-delay seconds (default 1), with the same arguments, its log appended,

@@ -2,6 +2,10 @@
 # Runtime benchmarks of the ROS 2 nodes, all inside a private network namespace (loopback only,
 # `tests/e2e/run.sh --netns`). Prints a Markdown table of medians over --repeats runs:
 #
+#   * the machine's references, no DDS (`ref`): the in-process simulation of swarm100 (one
+#     thread, steps/s and us per agent-step) and a pipe round trip between two processes (p50/p99,
+#     the cost of a cross-process wake-up), printed first so that tables measured on different
+#     machines can be compared (their speeds differed by up to 5x on lock100 here);
 #   * raw DDS round trip: bench_probe ping/pong between two processes, AccelStamped with the
 #     command topics' QoS (lockstep and real-time profiles), p50/p99 over --samples samples;
 #   * lockstep steps/s (plant_sim's summary.json) for the paper's N=4 (one process per agent,
@@ -37,7 +41,7 @@
 #
 #   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
 #                            [--samples N] [--settle S] [--steps-loss S] [--out DIR]
-#                            [--steps100 S] [--only rtt|lock4|lock50|lock50np|rt|lock100|
+#                            [--steps100 S] [--only ref|rtt|lock4|lock50|lock50np|rt|lock100|
 #                             lock100x1|lock100x100|rt100|rtmax|lossy|sec]...
 #
 # lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
@@ -219,6 +223,26 @@ row() { ROWS+=("| $1 | $2 | $3 | $4 |"); }
 met() { # value op target
     awk -v v="$1" -v t="$3" -v op="$2" 'BEGIN{ if (v=="n/a") {print "n/a"; exit} ok = (op==">=") ? (v>=t) : (v<=t); print ok ? "yes" : "no" }'
 }
+
+# the machine's own references (no DDS), so that runs on different machines can be compared:
+# the in-process simulation of swarm100 (one thread) and a pipe round trip between two processes
+if want ref; then
+    : >"$OUT/ref.sps"; : >"$OUT/ref.us"; : >"$OUT/pipe.p50"; : >"$OUT/pipe.p99"
+    for r in $(seq "$REPEATS"); do
+        "$BIN/bench_probe" cpuref config/swarm100.yaml config/gains_swarm100.yaml converge 2000 \
+            >"$OUT/ref.$r" 2>&1 || { echo "ref run $r failed: $(tail -n 1 "$OUT/ref.$r")" >&2; continue; }
+        "$BIN/bench_probe" pipe "$SAMPLES" >"$OUT/pipe.$r" 2>&1 || { echo "pipe run $r failed" >&2; continue; }
+        key cpuref_steps_per_s "$OUT/ref.$r" >>"$OUT/ref.sps"
+        key cpuref_us_per_agent_step "$OUT/ref.$r" >>"$OUT/ref.us"
+        key pipe_p50_us "$OUT/pipe.$r" >>"$OUT/pipe.p50"; key pipe_p99_us "$OUT/pipe.$r" >>"$OUT/pipe.p99"
+        echo "ref run $r: in-process swarm100 $(key cpuref_steps_per_s "$OUT/ref.$r") steps/s, pipe round trip p50 $(key pipe_p50_us "$OUT/pipe.$r") us" >&2
+    done
+    row "machine reference: in-process simulation of swarm100 (N=100, one thread, 2000 steps)" "-" \
+        "$(median <"$OUT/ref.sps") steps/s, $(median <"$OUT/ref.us") us per agent-step" "$(range <"$OUT/ref.sps")"
+    row "machine reference: pipe round trip between two processes ($SAMPLES samples)" "-" \
+        "p50 $(median <"$OUT/pipe.p50") us, p99 $(median <"$OUT/pipe.p99") us" \
+        "p50 $(range <"$OUT/pipe.p50"), p99 $(range <"$OUT/pipe.p99")"
+fi
 
 if want rtt; then
     for q in lockstep realtime; do

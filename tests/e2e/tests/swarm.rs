@@ -60,3 +60,60 @@ fn swarm100_lockstep_over_dds_equals_the_in_process_simulation() {
         formation_e2e::max_difference(&csv, &formation_core::sim::trajectory_csv(&reference))
     );
 }
+
+/// `key value` lines of a probe's output as a map.
+fn keys(out: &str) -> std::collections::BTreeMap<String, f64> {
+    out.lines()
+        .filter_map(|l| {
+            let (k, v) = l.split_once(' ')?;
+            Some((k.to_string(), v.trim().parse().ok()?))
+        })
+        .collect()
+}
+
+/// The machine references of `scripts/bench_runtime.sh --only ref` report consistent figures
+/// (no speed is asserted: that is the benchmark's), and a missing file is named, exit 1.
+#[test]
+fn machine_references_of_the_benchmark_report_consistent_figures() {
+    let probe = env!("CARGO_BIN_EXE_bench_probe");
+    let r = root();
+    let run = |args: &[&str]| {
+        std::process::Command::new(probe)
+            .args(args)
+            .current_dir(&r)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "cpuref",
+        "config/swarm100.yaml",
+        "config/gains_swarm100.yaml",
+        "converge",
+        "50",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let k = keys(&String::from_utf8_lossy(&o.stdout));
+    assert_eq!(k["cpuref_agents"], 100.0);
+    let (sps, us) = (k["cpuref_steps_per_s"], k["cpuref_us_per_agent_step"]);
+    assert!(sps.is_finite() && sps > 0.0, "{k:?}");
+    // both from the same time, rounded to 0.1 steps/s and 0.01 us
+    let expect = 1e6 / (sps * 100.0);
+    assert!((us - expect).abs() <= 0.006 + 1e-3 * expect, "{k:?}");
+
+    let o = run(&["pipe", "300"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let k = keys(&String::from_utf8_lossy(&o.stdout));
+    assert_eq!(k["pipe_samples"], 300.0);
+    let (p50, p99, max) = (k["pipe_p50_us"], k["pipe_p99_us"], k["pipe_max_us"]);
+    assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{k:?}");
+
+    let o = run(&[
+        "cpuref",
+        "config/no_such.yaml",
+        "config/gains_swarm100.yaml",
+        "converge",
+        "50",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("config/no_such.yaml"));
+}

@@ -15,6 +15,18 @@
 //!   publishing step k -> the command of step k, both seen one DDS hop later by this process),
 //!   and minus the arrival of the last of agent i's own measurements of step k (`set_*`). Step 0
 //!   (repeated while the plant warms up) is left out.
+//!
+//! Two references of the machine itself, no DDS, so that benchmark runs on different machines
+//! can be put side by side (`scripts/bench_runtime.sh --only ref`):
+//!
+//! * `bench_probe cpuref CONFIG GAINS SCENARIO STEPS` runs the in-process simulation
+//!   (`formation_core::sim::simulate`, one thread) of the scenario for STEPS steps, three times,
+//!   and prints the fastest as `cpuref_steps_per_s` and `cpuref_us_per_agent_step`: the
+//!   controller and plant arithmetic of the runtime with no messaging;
+//! * `bench_probe pipe SAMPLES` starts a copy of itself (`pipe-echo`) and sends one byte at a
+//!   time through a pipe to it and back, SAMPLES times after 1000 unrecorded ones, and prints
+//!   the round trips (`pipe_p50_us`, ...): two cross-process wake-ups, the operating system's
+//!   (and the hypervisor's) share of every DDS hop.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -31,7 +43,8 @@ use ros2_client::{
 
 fn usage() -> ! {
     eprintln!(
-        "usage: bench_probe pong QOS | ping QOS SAMPLES | rtlat CONFIG   (QOS: lockstep|realtime)"
+        "usage: bench_probe pong QOS | ping QOS SAMPLES | rtlat CONFIG | cpuref CONFIG GAINS \
+         SCENARIO STEPS | pipe SAMPLES   (QOS: lockstep|realtime)"
     );
     std::process::exit(2)
 }
@@ -278,8 +291,79 @@ async fn rtlat(config: &str) {
     print_stats("set", set);
 }
 
+fn cpuref(config: &str, gains: &str, scenario: &str, steps: &str) {
+    let steps: u32 = steps.parse().unwrap_or_else(|_| usage());
+    let f = load::formation(config).unwrap_or_else(|e| fail(&e));
+    let g = load::gains(gains, &f).unwrap_or_else(|e| fail(&e));
+    let mut sc = load::scenario(&f, scenario).unwrap_or_else(|e| fail(&e));
+    sc.duration = f64::from(steps) * f.sample_time;
+    let c = g.continuous().unwrap_or_else(|e| fail(&e));
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        let r = formation_core::sim::simulate(&f, c, &sc, f.sample_time);
+        let s = t0.elapsed().as_secs_f64();
+        r.unwrap_or_else(|e| fail(&e));
+        best = best.min(s);
+    }
+    println!("cpuref_agents {}", f.agents());
+    println!("cpuref_steps_per_s {:.1}", f64::from(steps) / best);
+    println!(
+        "cpuref_us_per_agent_step {:.2}",
+        best * 1e6 / (f64::from(steps) * f.agents() as f64)
+    );
+}
+
+fn pipe(samples: &str) {
+    use std::io::{Read, Write};
+    let samples: usize = samples.parse().unwrap_or_else(|_| usage());
+    let exe = std::env::current_exe().unwrap_or_else(|e| fail(&e));
+    let mut child = std::process::Command::new(exe)
+        .arg("pipe-echo")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| fail(&e));
+    let (mut to, mut from) = (child.stdin.take().unwrap(), child.stdout.take().unwrap());
+    let mut b = [0u8; 1];
+    let mut rtt = Vec::with_capacity(samples);
+    for n in 0..samples + 1000 {
+        let t0 = Instant::now();
+        to.write_all(&b).unwrap_or_else(|e| fail(&e));
+        from.read_exact(&mut b).unwrap_or_else(|e| fail(&e));
+        if n >= 1000 {
+            rtt.push(t0.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    drop(to);
+    let _ = child.wait();
+    print_stats("pipe", rtt);
+}
+
+fn pipe_echo() {
+    use std::io::{Read, Write};
+    let (mut i, mut o) = (std::io::stdin().lock(), std::io::stdout().lock());
+    let mut b = [0u8; 1];
+    while i.read_exact(&mut b).is_ok() {
+        if o.write_all(&b).and_then(|()| o.flush()).is_err() {
+            break;
+        }
+    }
+}
+
+fn fail(e: &dyn std::fmt::Display) -> ! {
+    eprintln!("bench_probe: {e}");
+    std::process::exit(1)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        ["cpuref", c, g, s, n] => return cpuref(c, g, s, n),
+        ["pipe", n] => return pipe(n),
+        ["pipe-echo"] => return pipe_echo(),
+        _ => {}
+    }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
