@@ -46,10 +46,23 @@ use crate::{Error, Result};
 /// The serialized payload that a ros2-client `Publisher` sends for `msg` (RustDDS's
 /// `CDRSerializerAdapter`, little endian), encapsulation header included.
 pub fn cdr_bytes<T: Serialize>(msg: &T) -> std::result::Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    cdr_append(msg, &mut out)?;
+    Ok(out)
+}
+
+/// [`cdr_bytes`] appended to `out`: the representation identifier, the representation options
+/// (zero) and the CDR body, as RustDDS's `SerializedPayload` lays them out on the wire (tested),
+/// without building that payload and copying it twice. `out` is unchanged on an error.
+pub fn cdr_append<T: Serialize>(msg: &T, out: &mut Vec<u8>) -> std::result::Result<(), String> {
     let body = <CDRSerializerAdapter<T> as SerializerAdapter<T>>::to_bytes(msg)
         .map_err(|e| format!("CDR serialization failed: {e}"))?;
     let encoding = <CDRSerializerAdapter<T> as SerializerAdapter<T>>::output_encoding();
-    Ok(rustdds::bytes::Bytes::from(SerializedPayload::new_from_bytes(encoding, body)).to_vec())
+    out.reserve(4 + body.len());
+    out.extend_from_slice(&encoding.to_bytes());
+    out.extend_from_slice(&[0, 0]);
+    out.extend_from_slice(&body);
+    Ok(())
 }
 
 /// Decodes a serialized payload (encapsulation header + CDR body) the way a ros2-client
@@ -562,27 +575,29 @@ impl RecorderThread {
         publish_time_ns: u64,
         msg: &T,
     ) -> Result<()> {
-        let data = cdr_bytes(msg).map_err(|e| {
+        if self.tx.is_none() {
+            return Err(self.stop_error());
+        }
+        // serialized straight into the batch
+        let start = self.batch.data.len();
+        cdr_append(msg, &mut self.batch.data).map_err(|e| {
             Error::runtime(format!("{}: {}: {e}", self.path.display(), channel.topic))
         })?;
+        let len = self.batch.data.len() - start;
         let topic = self
             .topics
             .entry(channel.id)
             .or_insert_with(|| channel.topic.as_str().into())
             .clone();
-        if self.tx.is_none() {
-            return Err(self.stop_error());
-        }
         self.batch.items.push(Item {
             channel: channel.id,
             topic,
             log_time_ns,
             publish_time_ns,
-            len: data.len(),
+            len,
         });
-        self.batch.data.extend_from_slice(&data);
         self.messages += 1;
-        self.bytes += data.len() as u64;
+        self.bytes += len as u64;
         if self.batch.data.len() >= BATCH_BYTES && !self.hand_over() {
             // the thread stopped on an error: finish() returns it
             return Err(self.stop_error());
@@ -668,6 +683,24 @@ mod tests {
         // header: stamp 8, frame_id "world" = 4 + 6, pad to 8 -> 24, then 3 doubles
         assert_eq!(b.len(), 4 + 24 + 24);
         assert_eq!(f64::from_le_bytes(b[28..36].try_into().unwrap()), 1.0);
+    }
+
+    #[test]
+    fn cdr_append_lays_out_the_payload_as_rustdds_puts_it_on_the_wire() {
+        let m = Vector3Stamped {
+            header: formation_msgs::Header::new(Time::new(3, 999_999_999), "agent_1"),
+            vector: Vector3::new(-1.5, 0.0, 1e300),
+        };
+        let body =
+            <CDRSerializerAdapter<Vector3Stamped> as SerializerAdapter<_>>::to_bytes(&m).unwrap();
+        let encoding =
+            <CDRSerializerAdapter<Vector3Stamped> as SerializerAdapter<_>>::output_encoding();
+        let wire = rustdds::bytes::Bytes::from(SerializedPayload::new_from_bytes(encoding, body));
+        let mut out = vec![7u8, 7];
+        cdr_append(&m, &mut out).unwrap();
+        assert_eq!(&out[..2], &[7, 7]);
+        assert_eq!(&out[2..], &wire[..]);
+        assert_eq!(cdr_bytes(&m).unwrap(), &wire[..]);
     }
 
     #[test]
