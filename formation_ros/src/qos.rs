@@ -10,7 +10,11 @@ use ros2_client::QosProfile;
 /// Reliable because one lost sample stalls the lockstep; transient local so that a node that
 /// matches late (discovery takes ~0.1-1 s) still receives the samples of the current step,
 /// which removes the start-up race without a handshake; at most one sample per topic is in
-/// flight per step, so 16 is ample.
+/// flight per step, so 16 is ample. Transient local is also what gives these writers the
+/// vendored RustDDS's tail HEARTBEAT (vendor/README.md, patch 3): a lost sample is announced
+/// 250 µs after the writer fell quiet, so it costs about a step instead of a periodic
+/// HEARTBEAT (100 ms-1 s). The volatile profiles below have none, which is what real time
+/// wants (the next sample 10 ms later reveals a loss).
 pub const LOCKSTEP: QosProfile = QosProfile::publisher_default()
     .reliability(Reliability::Reliable {
         when_full: WhenFull::Wait(std::time::Duration::from_millis(100)),
@@ -108,5 +112,33 @@ pub fn reader(realtime: bool, sensor: bool) -> QosProfile {
         data(realtime, sensor)
     } else {
         LOCKSTEP_READER
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // The vendored RustDDS gives a reliable writer its tail HEARTBEAT (the loss repair of the
+    // lockstep) by durability alone (vendor/README.md, patch 3): the lockstep writers must be
+    // transient local and reliable, and the real-time ones volatile (else each of their samples
+    // costs a HEARTBEAT chain).
+    #[test]
+    fn only_the_lockstep_writers_are_transient_local() {
+        assert_eq!(LOCKSTEP.durability, Durability::TransientLocal);
+        assert!(matches!(LOCKSTEP.reliability, Reliability::Reliable { .. }));
+        for (name, p) in [
+            ("REALTIME_SENSOR", REALTIME_SENSOR),
+            ("REALTIME_COMMAND", REALTIME_COMMAND),
+            ("VIEWER", VIEWER),
+            ("CLOCK", CLOCK),
+            ("TF", TF),
+        ] {
+            assert_eq!(p.durability, Durability::Volatile, "{name}");
+        }
+        for sensor in [false, true] {
+            assert_eq!(data(false, sensor), LOCKSTEP);
+            assert_eq!(data(true, sensor).durability, Durability::Volatile);
+        }
     }
 }
