@@ -69,9 +69,13 @@ def submessages(rtps):
         kind, flags = rtps[pos], rtps[pos + 1]
         en = "<" if flags & 1 else ">"
         length = struct.unpack(en + "H", rtps[pos + 2:pos + 4])[0]
-        body = rtps[pos + 4:pos + 4 + length] if length else rtps[pos + 4:]
+        # length 0: the last submessage, to the end of the message, except INFO_TS and PAD,
+        # which may be empty (RTPS 9.4.5.1.3; an invalidating INFO_TS separates the messages
+        # of a joined datagram, vendor/README.md, patch 10)
+        last = length == 0 and kind not in (INFO_TS, 0x01)
+        body = rtps[pos + 4:] if last else rtps[pos + 4:pos + 4 + length]
         yield kind, flags, en, body
-        if length == 0:
+        if last:
             return
         pos += 4 + length
 
@@ -107,7 +111,10 @@ def main():
         src = rtps[8:20]
         dst = None
         subs = list(submessages(rtps))
-        has_data = any(k in (DATA, DATA_FRAG) for k, _, _, _ in subs)
+        # writers with DATA in this datagram: their HEARTBEAT in it is piggybacked (a datagram
+        # may hold the messages of several writers: vendor/README.md, patch 10)
+        data_writers = {body[4:8] for k, _, _, body in subs
+                        if k in (DATA, DATA_FRAG) and len(body) >= 8}
         for kind, flags, en, body in subs:
             kinds[NAMES.get(kind, hex(kind))] += 1
             if kind == INFO_DST:
@@ -122,7 +129,7 @@ def main():
                 if writer[12:][3] & 0xC0:
                     continue
                 final = bool(flags & 2)
-                what = ("piggybacked" if has_data else "standalone") + (
+                what = ("piggybacked" if body[4:8] in data_writers else "standalone") + (
                     " final" if final else " non-final") + " HEARTBEAT"
                 control[writer].append((t, what, sn(en, body[16:24])))
             elif kind == ACKNACK and len(body) >= 20:

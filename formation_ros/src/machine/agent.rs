@@ -466,7 +466,17 @@ impl AgentMachine {
         }
         let p = self.pending.entry(k).or_default();
         if p.measurements.insert(from, d).is_some() {
-            self.counters.bump(Reason::MeasurementDuplicate);
+            if self.rules.realtime && k == 0 && self.next.is_none() {
+                // the plant's warm-up repeat of step 0 (above), arrived while this agent still
+                // waits to compute step 0 (for its steering, say): the same sample again
+                self.counters.bump(Reason::MeasurementRepeated);
+            } else {
+                self.drop_input(
+                    Reason::MeasurementDuplicate,
+                    format!("a second measurement delta_{i}{j} of step {k} (the newer is kept)"),
+                    out,
+                );
+            }
         }
         self.advance(now, out);
     }
@@ -1183,6 +1193,29 @@ mod tests {
             vec![3]
         );
         assert_eq!(m.counters().get(Reason::IncompleteSetOvertaken), 1);
+    }
+
+    /// Real time: the plant repeats step 0 while it warms up; a repeat that arrives before the
+    /// agent computed step 0 (it waits for its steering) is counted as repeated, not as a
+    /// duplicate; a second sample of a later step from the same edge is a duplicate, counted and
+    /// reported.
+    #[test]
+    fn a_step_0_repeat_before_the_first_step_is_not_a_duplicate() {
+        let mut m = machine(true);
+        let out = feed(&mut m, 0.0, vec![meas(1, 0, 0.0), meas(1, 0, 0.0)]);
+        assert!(published(&out).is_empty());
+        assert_eq!(m.counters().get(Reason::MeasurementRepeated), 1);
+        assert_eq!(m.counters().get(Reason::MeasurementDuplicate), 0);
+        let out = feed(&mut m, 0.001, vec![steer(0, 0.5), meas(2, 0, 0.0)]);
+        assert_eq!(published(&out), vec![(0, 0.5)]);
+        let out = feed(&mut m, 0.011, vec![meas(1, 1, 0.0), meas(1, 1, 0.0)]);
+        assert_eq!(m.counters().get(Reason::MeasurementDuplicate), 1);
+        assert!(
+            out.iter().any(|a| matches!(a, Action::Log { text, .. }
+                if text.contains("a second measurement delta_12 of step 1"))),
+            "{out:?}"
+        );
+        assert_eq!(m.counters().get(Reason::MeasurementRepeated), 1);
     }
 
     /// Edge 1<-3 goes silent: after sensor_timeout the agent computes with edge 1<-2 alone
