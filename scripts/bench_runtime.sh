@@ -10,8 +10,10 @@
 #     command topics' QoS (lockstep and real-time profiles), p50/p99 over --samples samples;
 #   * lockstep steps/s (plant_sim's summary.json) for the paper's N=4 (one process per agent,
 #     scenario sim1) and for N=50 (config/bench_ring50.yaml, one agent process hosting all 50);
-#   * real-time loop latency p50/p99 (bench_probe rtlat: plant publishing the measurements of
-#     step k -> the agent's command of step k, seen by a third process; N=4, sim1);
+#   * real-time loop latency p50/p99, N=4 (sim1), measured twice: by the plant (plant_sim's
+#     `command_latency` in summary.json: from the tick publishing step k to each command stamped
+#     t_k received) and by a third process (bench_probe rtlat: the first measurement of step k
+#     it receives -> the command of step k it receives), a cross-check of the two;
 #   * CPU per agent: on-CPU time of all threads of the agent processes
 #     (/proc/PID/task/*/schedstat) from the plant's first step to its exit, divided by agents
 #     and steps (lockstep) or by agents and wall time (real time);
@@ -19,8 +21,9 @@
 #     steps/s with 10 agent processes of 10 (`lock100`, target >= 150), one process of 100
 #     (`lock100x1`) and one process per agent (`lock100x100`); real time at 100 Hz with 10
 #     processes of 10 (`rt100`, --rt-seconds): overruns (plant_sim's `overrun` counter, target
-#     < 1 % of the steps), loop latency p50/p99 (bench_probe rtlat, as for N=4; target p99 <=
-#     5 ms), agent CPU (% of one core) and resident memory (VmRSS) per agent; `rtmax`: real
+#     < 1 % of the steps), loop latency p50/p99 (the plant's, as for N=4; target p99 <= 5 ms;
+#     with --probe-many also bench_probe's, whose process then receives every sample of the
+#     run beside the nodes), agent CPU (% of one core) and resident memory (VmRSS) per agent; `rtmax`: real
 #     time with 10 processes for N = 20, 40, ..., 100 (swarm formations of N/5 clusters of 5 from
 #     scripts/gen_swarm_formation.py, gains (43)), the largest N with < 1 % overruns and
 #     latency p99 <= 5 ms;
@@ -41,7 +44,7 @@
 #
 #   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
 #                            [--samples N] [--settle S] [--steps-loss S] [--out DIR]
-#                            [--steps100 S] [--only ref|rtt|lock4|lock50|lock50np|rt|lock100|
+#                            [--steps100 S] [--probe-many] [--only ref|rtt|lock4|lock50|lock50np|rt|lock100|
 #                             lock100x1|lock100x100|rt100|rtmax|lossy|sec]...
 #
 # lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
@@ -64,6 +67,7 @@ SAMPLES=2000
 SETTLE=1
 STEPSLOSS=2000
 OUT="$ROOT/target/bench"
+PROBE_MANY=0
 ONLY=()
 die() { echo "bench_runtime: $*" >&2; exit 2; }
 ARGS=("$@")
@@ -79,7 +83,8 @@ while [ $# -gt 0 ]; do
         --out) OUT="${2:?}"; shift 2 ;;
         --only) ONLY+=("${2:?}"); shift 2 ;;
         --steps-loss) STEPSLOSS="${2:?}"; shift 2 ;;
-        -h|--help) sed -n '2,49p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        --probe-many) PROBE_MANY=1; shift ;;
+        -h|--help) sed -n '2,/^set -uo/p' "$0" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument \`$1\`" ;;
     esac
 done
@@ -102,12 +107,27 @@ unset ROS_DOMAIN_ID
 median() { sort -g | awk '{a[NR]=$1} END{if(NR==0){print "n/a"} else if(NR%2){print a[(NR+1)/2]} else {print (a[NR/2]+a[NR/2+1])/2}}'; }
 range() { sort -g | awk 'NR==1{lo=$1} {hi=$1} END{if(NR) printf "%s-%s", lo, hi}'; }
 # on-CPU nanoseconds of a process, all its threads
-cpu_ns() { cat /proc/"$1"/task/*/schedstat 2>/dev/null | awk '{s+=$1} END{printf "%.0f\n", s}'; }
-agents_cpu_ns() { local t=0 p; for p in "$@"; do t=$((t + $(cpu_ns "$p"))); done; echo "$t"; }
+# The sampling below runs beside the nodes on the same cores, so it forks as little as it can:
+# one awk per sample over every process's files (a fork per process and a `date` and a `sleep`
+# per 50 ms cost a third of one core at N = 100, measured), bash's clock and a builtin wait.
+agents_cpu_ns() { # on-CPU ns of the processes, all their threads, summed
+    local f=() p x
+    for p in "$@"; do for x in /proc/"$p"/task/*/schedstat; do [ -e "$x" ] && f+=("$x"); done; done
+    [ ${#f[@]} -eq 0 ] && { echo 0; return; }
+    awk '{s+=$1} END{printf "%.0f\n", s}' "${f[@]}" 2>/dev/null || echo 0
+}
+exec {SNOOZE_FD}<> <(:)
+snooze() { read -rt "$1" -u "$SNOOZE_FD" || :; } # sleep without a fork
 # resident memory (kB) of processes, summed
-rss_kb() { local t=0 p v; for p in "$@"; do v=$(awk '/^VmRSS:/{print $2}' /proc/"$p"/status 2>/dev/null); t=$((t + ${v:-0})); done; echo "$t"; }
+rss_kb() {
+    local f=() p
+    for p in "$@"; do [ -e /proc/"$p"/status ] && f+=(/proc/"$p"/status); done
+    [ ${#f[@]} -eq 0 ] && { echo 0; return; }
+    awk '/^VmRSS:/{s+=$2} END{print s+0}' "${f[@]}" 2>/dev/null || echo 0
+}
 key() { awk -v k="$1" '$1==k{print $2}' "$2"; }
 json() { grep -o "\"$1\": *[-0-9.e+]*" "$2" | head -1 | sed 's/.*: *//'; }
+json_int() { json "$1" "$2" | awk '{printf "%.0f\n", $1}'; } # a number of summary.json, rounded
 
 # DDS Security of the nodes of run_formation and of bench_probe (`sec`): with SECURE_KS set,
 # sec_env ENCLAVE sets SENV to the command prefix that secures a node with that enclave
@@ -125,7 +145,7 @@ stop_all() {
     local p
     for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null; done
     for p in "${PIDS[@]}"; do
-        for _ in $(seq 100); do kill -0 "$p" 2>/dev/null || break; sleep 0.05; done
+        for _ in $(seq 100); do kill -0 "$p" 2>/dev/null || break; snooze 0.05; done
         kill -KILL "$p" 2>/dev/null
         wait "$p" 2>/dev/null
     done
@@ -133,10 +153,11 @@ stop_all() {
 }
 trap 'stop_all; exit 130' INT TERM
 
-# one formation run: config gains scenario steps per_process realtime(0/1) dir
-# leaves dir/summary.json, dir/cpu (agent on-CPU seconds), dir/rtlat (real time)
-run_formation() { # ... [agent args]
-    local config="$1" gains="$2" scenario="$3" steps="$4" k="$5" rt="$6" dir="$7" extra="${8:-}"
+# one formation run: config gains scenario steps per_process realtime(0/1) dir [agent args]
+# [probe(0/1), default: realtime]
+# leaves dir/summary.json, dir/cpu (agent on-CPU seconds), dir/rtlat (with the probe)
+run_formation() {
+    local config="$1" gains="$2" scenario="$3" steps="$4" k="$5" rt="$6" dir="$7" extra="${8:-}" withprobe="${9:-$6}"
     rm -rf "$dir"; mkdir -p "$dir/logs"
     local n dt mode=()
     n=$(awk '/^weights:/{w=1;next} w&&/^[[:space:]]*-/{n++;next} w&&/^[^[:space:]#]/{exit} END{print n+0}' "$config")
@@ -157,14 +178,14 @@ run_formation() { # ... [agent args]
     local t0=$SECONDS
     while [ $((SECONDS - t0)) -lt 30 ]; do
         [ "$(cat "$dir"/logs/agents_*.log | grep -c " of $n: neighbours")" -ge "$n" ] && break
-        sleep 0.05
+        snooze 0.05
     done
     sleep "$SETTLE"
     sec_env /formation/pilot
     "${SENV[@]}" "$BIN/pilot_node" --config "$config" --scenario "$scenario" "${mode[@]}" >"$dir/logs/pilot.log" 2>&1 &
     PIDS+=($!)
     local probe=""
-    if [ "$rt" = 1 ]; then
+    if [ "$withprobe" = 1 ]; then
         "$BIN/bench_probe" rtlat "$config" >"$dir/rtlat" 2>"$dir/logs/rtlat.log" &
         probe=$!
     fi
@@ -183,13 +204,16 @@ run_formation() { # ... [agent args]
         if [ -z "$cpu0" ] && grep -q -e 'every node answered step 0' -e 'stepping on the wall clock' "$dir/logs/plant_sim.log" 2>/dev/null; then
             cpu0=$(agents_cpu_ns "${agents[@]}")
         fi
-        now=$(date +%s%N)
+        now=${EPOCHREALTIME/./}000
         if [ -n "$cpu0" ] && [ "$now" -ge "$next" ]; then
-            echo "$now $(wc -l <"$dir/trajectory.csv" 2>/dev/null || echo 0) $(agents_cpu_ns "${agents[@]}")" >>"$dir/progress"
+            # the rows of trajectory.csv only in lockstep (the second half's rate)
+            local rows=0
+            [ "$rt" = 1 ] || rows=$(wc -l <"$dir/trajectory.csv" 2>/dev/null || echo 0)
+            echo "$now $rows $(agents_cpu_ns "${agents[@]}")" >>"$dir/progress"
             rss_kb "${agents[@]}" >"$dir/rss"
             next=$((now + 250000000))
         fi
-        sleep 0.05
+        snooze 0.05
     done
     wait "$plant"
     local rc=$?
@@ -305,20 +329,25 @@ if want lock50np; then
 fi
 if want rt; then
     : >"$OUT/rt.p50"; : >"$OUT/rt.p99"; : >"$OUT/rt.set50"; : >"$OUT/rt.set99"; : >"$OUT/rt.cpu"
+    : >"$OUT/rt.pl50"; : >"$OUT/rt.pl99"
     steps=$(awk -v t="$RT_SECONDS" 'BEGIN{printf "%d", t/0.01}')
     for r in $(seq "$REPEATS"); do
         run_formation config/paper_case.yaml config/gains_paper.yaml sim1 "$steps" 1 1 "$OUT/rt.$r" || continue
         f="$OUT/rt.$r/rtlat"
         key lat_p50_us "$f" >>"$OUT/rt.p50"; key lat_p99_us "$f" >>"$OUT/rt.p99"
         key set_p50_us "$f" >>"$OUT/rt.set50"; key set_p99_us "$f" >>"$OUT/rt.set99"
+        json_int p50_us "$OUT/rt.$r/summary.json" >>"$OUT/rt.pl50"; json_int p99_us "$OUT/rt.$r/summary.json" >>"$OUT/rt.pl99"
         wall=$(json wall_time_s "$OUT/rt.$r/summary.json")
         awk -v c="$(cat "$OUT/rt.$r/cpu")" -v w="$wall" 'BEGIN{printf "%.2f\n", 100*c/(4*w)}' >>"$OUT/rt.cpu"
-        echo "rt run $r: latency p50 $(key lat_p50_us "$f") us, p99 $(key lat_p99_us "$f") us ($(key lat_samples "$f") samples)" >&2
+        echo "rt run $r: latency (probe) p50 $(key lat_p50_us "$f") us, p99 $(key lat_p99_us "$f") us ($(key lat_samples "$f") samples); (plant) p50 $(tail -n1 "$OUT/rt.pl50") us, p99 $(tail -n1 "$OUT/rt.pl99") us" >&2
     done
     p50=$(median <"$OUT/rt.p50"); p99=$(median <"$OUT/rt.p99")
     ok=$(awk -v a="$p50" -v b="$p99" 'BEGIN{print (a<=2000 && b<=2000) ? "yes" : "no"}')
-    row "real time N=4 (sim1, 100 Hz, ${RT_SECONDS} s): plant publishes step k -> command k" "p50, p99 <= 2 ms" \
+    row "real time N=4 (sim1, 100 Hz, ${RT_SECONDS} s): plant publishes step k -> command k (bench_probe)" "p50, p99 <= 2 ms" \
         "p50 $p50 us, p99 $p99 us ($ok)" "p50 $(range <"$OUT/rt.p50"), p99 $(range <"$OUT/rt.p99")"
+    row "real time N=4: tick of step k -> command k received (the plant's command_latency)" "-" \
+        "p50 $(median <"$OUT/rt.pl50") us, p99 $(median <"$OUT/rt.pl99") us" \
+        "p50 $(range <"$OUT/rt.pl50"), p99 $(range <"$OUT/rt.pl99")"
     row "real time N=4: agent's last measurement of step k -> command k" "-" \
         "p50 $(median <"$OUT/rt.set50") us, p99 $(median <"$OUT/rt.set99") us" \
         "p50 $(range <"$OUT/rt.set50"), p99 $(range <"$OUT/rt.set99")"
@@ -342,17 +371,20 @@ fi
 realtime_many() { # config gains scenario k n tag
     local config="$1" gains="$2" scenario="$3" k="$4" n="$5" tag="$6" steps r f wall over
     steps=$(awk -v t="$RT_SECONDS" 'BEGIN{printf "%d", t/0.01}')
-    for x in over p50 p99 cpu rss; do : >"$OUT/$tag.$x"; done
+    for x in over p50 p99 pp50 pp99 cpu rss; do : >"$OUT/$tag.$x"; done
     for r in $(seq "$REPEATS"); do
-        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 1 "$OUT/$tag.$r" || continue
-        f="$OUT/$tag.$r/rtlat"
-        over=$(grep -o '"overrun": *[0-9]*' "$OUT/$tag.$r/summary.json" | sed 's/.*: *//')
+        run_formation "$config" "$gains" "$scenario" "$steps" "$k" 1 "$OUT/$tag.$r" "" "$PROBE_MANY" || continue
+        f="$OUT/$tag.$r/summary.json"
+        over=$(grep -o '"overrun": *[0-9]*' "$f" | sed 's/.*: *//')
         awk -v o="${over:-0}" -v s="$steps" 'BEGIN{printf "%.3f\n", 100*o/s}' >>"$OUT/$tag.over"
-        key lat_p50_us "$f" >>"$OUT/$tag.p50"; key lat_p99_us "$f" >>"$OUT/$tag.p99"
+        json_int p50_us "$f" >>"$OUT/$tag.p50"; json_int p99_us "$f" >>"$OUT/$tag.p99"
+        if [ "$PROBE_MANY" = 1 ]; then
+            key lat_p50_us "$OUT/$tag.$r/rtlat" >>"$OUT/$tag.pp50"; key lat_p99_us "$OUT/$tag.$r/rtlat" >>"$OUT/$tag.pp99"
+        fi
         wall=$(json wall_time_s "$OUT/$tag.$r/summary.json")
         awk -v c="$(cat "$OUT/$tag.$r/cpu")" -v w="$wall" -v n="$n" 'BEGIN{printf "%.2f\n", 100*c/(n*w)}' >>"$OUT/$tag.cpu"
         awk -v m="$(cat "$OUT/$tag.$r/rss" 2>/dev/null || echo 0)" -v n="$n" 'BEGIN{printf "%.2f\n", m/1024/n}' >>"$OUT/$tag.rss"
-        echo "$tag run $r: overruns $(tail -n1 "$OUT/$tag.over") %, latency p50 $(key lat_p50_us "$f") us, p99 $(key lat_p99_us "$f") us, agent CPU $(tail -n1 "$OUT/$tag.cpu") %, RSS $(tail -n1 "$OUT/$tag.rss") MB per agent" >&2
+        echo "$tag run $r: overruns $(tail -n1 "$OUT/$tag.over") %, latency (plant) p50 $(tail -n1 "$OUT/$tag.p50") us, p99 $(tail -n1 "$OUT/$tag.p99") us$([ "$PROBE_MANY" = 1 ] && echo ", (probe) p50 $(tail -n1 "$OUT/$tag.pp50") us, p99 $(tail -n1 "$OUT/$tag.pp99") us"), agent CPU $(tail -n1 "$OUT/$tag.cpu") %, RSS $(tail -n1 "$OUT/$tag.rss") MB per agent" >&2
     done
 }
 if want rt100; then
@@ -360,9 +392,14 @@ if want rt100; then
     o=$(median <"$OUT/rt100.over"); p99=$(median <"$OUT/rt100.p99")
     row "real time N=100 (swarm100, 100 Hz, 10 processes of 10, ${RT_SECONDS} s): overrun steps" "< 1 %" \
         "$o % ($(awk -v v="$o" 'BEGIN{print (v != "n/a" && v < 1) ? "yes" : "no"}'))" "$(range <"$OUT/rt100.over")"
-    row "real time N=100: plant publishes step k -> command k" "p99 <= 5 ms" \
+    row "real time N=100: tick of step k -> command k received (the plant's command_latency)" "p99 <= 5 ms" \
         "p50 $(median <"$OUT/rt100.p50") us, p99 $p99 us ($(met "$p99" "<=" 5000))" \
         "p50 $(range <"$OUT/rt100.p50"), p99 $(range <"$OUT/rt100.p99")"
+    if [ "$PROBE_MANY" = 1 ]; then
+        row "real time N=100: plant publishes step k -> command k (bench_probe, a 13th process receiving every sample)" "-" \
+            "p50 $(median <"$OUT/rt100.pp50") us, p99 $(median <"$OUT/rt100.pp99") us" \
+            "p50 $(range <"$OUT/rt100.pp50"), p99 $(range <"$OUT/rt100.pp99")"
+    fi
     row "real time N=100: agent CPU / resident memory per agent" "-" \
         "$(median <"$OUT/rt100.cpu") % of one core / $(median <"$OUT/rt100.rss") MB" \
         "$(range <"$OUT/rt100.cpu") / $(range <"$OUT/rt100.rss")"

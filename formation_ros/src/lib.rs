@@ -22,7 +22,8 @@
 //! * [`machine`]: the nodes' protocols as sans-IO state machines (inputs and a clock in,
 //!   actions out), unit-tested with a simulated clock;
 //! * [`reason`]: the typed reasons that key every counter; [`counters`]: the counters;
-//! * [`diagnostics`]: `/diagnostics` statuses; [`summary`]: `summary.json`.
+//! * [`diagnostics`]: `/diagnostics` statuses; [`summary`]: `summary.json`;
+//! * [`latency`]: the real-time loop latency's histogram (constant memory).
 
 #![deny(missing_docs)]
 
@@ -32,6 +33,7 @@ pub mod convert;
 pub mod counters;
 pub mod diagnostics;
 pub mod error;
+pub mod latency;
 pub mod load;
 pub mod logging;
 pub mod machine;

@@ -67,6 +67,10 @@ pub struct RunSummary {
     pub steps_per_second: f64,
     /// Counters by reason key.
     pub counters: BTreeMap<String, u64>,
+    /// Real time: the loop latency, from the tick publishing step k to each command stamped
+    /// t_k received (`formation_ros::latency`); absent in lockstep.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command_latency: Option<crate::latency::LatencySummary>,
     /// The trajectory file.
     pub csv: String,
     /// The recording, when one was written.

@@ -1124,6 +1124,7 @@ async fn run() -> Result<()> {
             0.0
         },
         counters: counters.to_map(),
+        command_latency: machine.latency().summary(),
         csv: "trajectory.csv".into(),
         recording,
         files,

@@ -15,6 +15,10 @@
 //! (`formation_core::plant::brake_acceleration`, bounded by `brake_accel`), counted per
 //! agent-step and said once per agent on the log.
 //!
+//! Real time also measures the loop latency ([`PlantMachine::latency`]): from the tick that
+//! publishes step k to the arrival of each command stamped t_k, one sample per command
+//! received, in a [`LatencyHistogram`] (constant memory). Step 0 (the warm-up) is not counted.
+//!
 //! In both modes, with `command_delay_steps` d the command applied at step k is the one that
 //! would have been applied at k - d (zero before), as `formation_core::sim::SimOptions` does.
 
@@ -28,7 +32,12 @@ use nalgebra::Vector3;
 use super::{Action, Health};
 use crate::convert::{self, StepClock};
 use crate::counters::Counters;
+use crate::latency::LatencyHistogram;
 use crate::reason::Reason;
+
+/// Real time: the ticks of this many last steps are kept for the loop latency; a command
+/// stamped further back is not measured (it is late anyway: 64 steps).
+pub const LATENCY_WINDOW: usize = 64;
 
 /// Real time: the warm-up republishes step 0 this often (s).
 pub const WARM_UP_PERIOD: f64 = 0.05;
@@ -156,6 +165,10 @@ pub struct PlantMachine {
     /// Real time: the commands of the step just published, applied by `published`.
     staged: Option<(Vec<Vector3<f64>>, CoreSteering)>,
     counters: Counters,
+    /// Real time: (step, tick time) of the last [`LATENCY_WINDOW`] steps, by step modulo it.
+    ticks: Vec<(u64, f64)>,
+    /// Real time: the loop latency of every command received.
+    latency: LatencyHistogram,
 }
 
 impl PlantMachine {
@@ -175,7 +188,15 @@ impl PlantMachine {
             delayed: VecDeque::new(),
             staged: None,
             counters: Counters::default(),
+            ticks: vec![(u64::MAX, 0.0); LATENCY_WINDOW],
+            latency: LatencyHistogram::new(),
         }
+    }
+
+    /// Real time: the loop latency of the commands received so far (module documentation);
+    /// empty in lockstep.
+    pub fn latency(&self) -> &LatencyHistogram {
+        &self.latency
     }
 
     /// The plant (its state is that of the current step until it is finished).
@@ -294,6 +315,12 @@ impl PlantMachine {
                 };
                 if agent >= self.n {
                     return out;
+                }
+                if kk > 0 && kk < k {
+                    let (tk, at) = self.ticks[kk as usize % LATENCY_WINDOW];
+                    if tk == kk {
+                        self.latency.record(now - at);
+                    }
                 }
                 if lockstep {
                     if kk < k {
@@ -502,6 +529,7 @@ impl PlantMachine {
         }
         let k = self.k;
         out.push(Action::Publish(PlantStep::Publish(k)));
+        self.ticks[k as usize % LATENCY_WINDOW] = (k, now);
         let mut u = Vec::with_capacity(self.n);
         for i in 0..self.n {
             match self.commands.get(&i) {
@@ -804,6 +832,56 @@ mod tests {
         assert!(matches!(&s[0], PlantStep::Finished { k: 0, state, .. } if state.p == p0));
         assert_ne!(m.plant().positions(), &p0[..]);
         assert!(m.published().is_empty());
+    }
+
+    /// Real time: each command stamped t_k is measured from the tick that published step k;
+    /// the warm-up's step 0, commands for steps older than the window and lockstep are not.
+    #[test]
+    fn realtime_measures_the_loop_latency_from_the_tick_of_the_commands_step() {
+        let mut m = machine(true, 200, 0);
+        m.start(0.0);
+        for i in 0..4 {
+            m.on_input(0.0, cmd(i, 0, 1.0));
+        }
+        m.on_input(0.0, steer(0));
+        // ticks every 10 ms; agent i answers step k after (i + 1) ms, agent 4 also
+        // answers step k once more, 70 steps late, which is outside the window
+        for k in 0..100u64 {
+            let t = m.poll_timeout().unwrap();
+            m.on_tick(t);
+            m.published();
+            assert_eq!(m.step(), k + 1, "step {k} published at {t}");
+            for i in 0..4 {
+                m.on_input(t + (i + 1) as f64 * 1e-3, cmd(i, k, 1.0));
+            }
+            if k >= 70 {
+                m.on_input(t + 0.5e-3, cmd(3, k - 70, 1.0));
+            }
+        }
+        let h = m.latency();
+        // step 0 is the warm-up's: 99 steps of 4 commands; the late ones are not in the window
+        assert_eq!(h.samples(), 99 * 4);
+        let s = h.summary().unwrap();
+        let width = 2f64.powf(1.0 / crate::latency::SUB_OCTAVE as f64);
+        for (got, want) in [(s.p50_us, 2000.0), (s.p99_us, 4000.0)] {
+            assert!(
+                got >= want * (1.0 - 1e-9) && got <= want * width,
+                "{got} for {want}"
+            );
+        }
+        assert!((s.max_us - 4000.0).abs() < 1e-6, "{}", s.max_us);
+
+        // lockstep measures nothing
+        let mut m = machine(false, 5, 0);
+        m.start(0.0);
+        for k in 0..=5u64 {
+            for i in 0..4 {
+                m.on_input(k as f64 + 0.001, cmd(i, k, 1.0));
+            }
+            m.on_input(k as f64 + 0.001, steer(k));
+        }
+        assert!(m.done());
+        assert_eq!(m.latency().summary(), None);
     }
 
     #[test]
