@@ -10,7 +10,7 @@ set -euo pipefail
 
 need=()
 for pkg in libopenblas-dev libgfortran-12-dev iproute2 util-linux nftables libssl-dev pkg-config \
-    openssl tcpdump zstd; do
+    openssl tcpdump zstd make; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then

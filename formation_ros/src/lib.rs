@@ -25,7 +25,25 @@
 //! * [`diagnostics`]: `/diagnostics` statuses; [`summary`]: `summary.json`;
 //! * [`latency`]: the real-time loop latency's histogram (constant memory).
 
+//!
+//! ## Memory
+//!
+//! With the `jemalloc` feature (the default) every binary linking this crate, the three nodes
+//! among them, allocates with jemalloc (`tikv-jemallocator`), C's `malloc` included (the zstd
+//! contexts of the recorder, OpenSSL). The workspace's `.cargo/config.toml` builds it with
+//! `dirty_decay_ms:0,muzzy_decay_ms:0`: a freed page goes back to the kernel at once. Measured
+//! with scripts/soak.sh (N = 20, 600 s, README "Soak"): with glibc's malloc plant_sim's resident
+//! memory grew by 1-10 % over ten minutes (glibc's thread arenas kept the 3.5 MB zstd context
+//! of each new recording file and fragmented around it), with this allocator every process
+//! stayed within +-0.7 %. `MALLOC_CONF` at run time overrides the settings;
+//! `--no-default-features` keeps the system allocator.
+
 #![deny(missing_docs)]
+
+/// The allocator of every binary linking this crate (module documentation, "Memory").
+#[cfg(feature = "jemalloc")]
+#[global_allocator]
+static GLOBAL: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
 
 pub mod bag;
 pub mod context;
