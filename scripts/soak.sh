@@ -53,7 +53,7 @@ launch_scripts/run_formation.sh --config "$OUT/swarm20.yaml" --gains "$OUT/gains
     --scenario converge --realtime --agents-per-process 5 --out "$OUT/run" --plant-args "$PLANT_ARGS" \
     >"$OUT/launch.log" 2>&1 &
 L=$!
-: >"$OUT/rss.tsv"
+: >"$OUT/rss.tsv"; : >"$OUT/steal.tsv"
 t0=$SECONDS
 while kill -0 "$L" 2>/dev/null; do
     if [ -f "$OUT/run/logs/pids" ]; then
@@ -61,6 +61,9 @@ while kill -0 "$L" 2>/dev/null; do
             rss=$(awk '/^VmRSS:/{print $2}' "/proc/$pid/status" 2>/dev/null)
             [ -n "$rss" ] && printf '%s\t%s\t%s\n' "$((SECONDS - t0))" "$name" "$rss" >>"$OUT/rss.tsv"
         done <"$OUT/run/logs/pids"
+        # the VM's steal time (jiffies, all CPUs; /proc/stat): a pause of the whole machine
+        # shows here, as against a fault of the nodes
+        printf '%s\t%s\n' "$((SECONDS - t0))" "$(awk '/^cpu /{print $9}' /proc/stat)" >>"$OUT/steal.tsv"
     fi
     for _ in $(seq 100); do kill -0 "$L" 2>/dev/null || break; sleep 0.1; done
 done
@@ -85,7 +88,9 @@ echo
 allowed='^(no_steering_yet|no_command_yet|repeated_measurement|repeated_steering_point|viewer_writes_without_subscriber)$'
 bad=0
 echo "Counters (nonzero):"
-plant=$(grep -o '"counters": *{[^}]*}' "$OUT/run/summary.json" | sed 's/"counters": *//')
+# summary.json is pretty-printed: its counters span lines (a grep per line found none, so the
+# plant's counters were not checked before 2026-12-25)
+plant=$(tr -d '\n' <"$OUT/run/summary.json" | grep -o '"counters": *{[^}]*}' | sed 's/"counters": *//; s/  */ /g')
 echo "- plant_sim: $plant"
 for kv in $(echo "$plant" | tr -d '{} "' | tr ',' ' '); do
     k=${kv%%:*}; [[ "$k" =~ $allowed ]] || bad=1
@@ -104,6 +109,10 @@ for f in "$OUT"/run/logs/agents_*.log "$OUT/run/logs/pilot.log"; do
 done
 [ -s "$OUT/unexpected" ] && bad=1
 echo
+echo "the VM's steal time: $(awk -F'\t' 'NR>1 && $2-p>m {m=$2-p; at=$1} {p=$2} END{printf "at most %d jiffies (of %s per s) in a 10 s sample, at %s s", m+0, "'"$(getconf CLK_TCK)"'", at+0}' "$OUT/steal.tsv")"
+if [ -f "$OUT/run/summary.json" ]; then
+    echo "loop latency (plant_sim's command_latency): $(tr -d '\n' <"$OUT/run/summary.json" | grep -o '"command_latency": *{[^}]*}' | sed 's/"command_latency": *//; s/  */ /g')"
+fi
 echo "final formation error: $(grep -o '"final_formation_error": *[-0-9.e]*' "$OUT/run/summary.json" | sed 's/.*: *//') m"
 if [ $flat = 1 ] && [ $bad = 0 ]; then
     echo "soak: passed (resident memory flat, no fault counter)"
