@@ -85,13 +85,17 @@ impl Logger {
             let now = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .unwrap_or_default();
-            eprintln!(
-                "[{}] [{}.{:09}] [{}]: {msg}",
+            // one write per line: eprintln! writes each piece of the format on its own (ten
+            // system calls a line, measured), and lines of processes sharing a terminal or
+            // a pipe could interleave
+            let line = format!(
+                "[{}] [{}.{:09}] [{}]: {msg}\n",
                 label(level),
                 now.as_secs(),
                 now.subsec_nanos(),
                 self.name
             );
+            let _ = std::io::Write::write_all(&mut std::io::stderr().lock(), line.as_bytes());
         }
         if let Some(h) = &self.rosout {
             h.rosout_raw(
