@@ -109,7 +109,7 @@ for f in "$OUT"/run/logs/agents_*.log "$OUT/run/logs/pilot.log"; do
 done
 [ -s "$OUT/unexpected" ] && bad=1
 echo
-echo "the VM's steal time: $(awk -F'\t' 'NR>1 && $2-p>m {m=$2-p; at=$1} {p=$2} END{printf "at most %d jiffies (of %s per s) in a 10 s sample, at %s s", m+0, "'"$(getconf CLK_TCK)"'", at+0}' "$OUT/steal.tsv")"
+echo "the VM's steal time: $(awk -F'\t' 'NR>1 && $2-p>m {m=$2-p; at=$1} {p=$2} END{printf "at most %d jiffies (%s per CPU and s, %s CPUs) in a 10 s sample, at %s s", m+0, "'"$(getconf CLK_TCK)"'", "'"$(nproc)"'", at+0}' "$OUT/steal.tsv")"
 if [ -f "$OUT/run/summary.json" ]; then
     echo "loop latency (plant_sim's command_latency): $(tr -d '\n' <"$OUT/run/summary.json" | grep -o '"command_latency": *{[^}]*}' | sed 's/"command_latency": *//; s/  */ /g')"
 fi
