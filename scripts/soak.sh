@@ -95,6 +95,11 @@ echo "- plant_sim: $plant"
 for kv in $(echo "$plant" | tr -d '{} "' | tr ',' ' '); do
     k=${kv%%:*}; [[ "$k" =~ $allowed ]] || bad=1
 done
+# each overrun is logged since 2026-12-25 (at most one line per second): when they happened
+if grep -q 'tick of step .* late' "$OUT/run/logs/plant_sim.log" 2>/dev/null; then
+    echo "- plant_sim's overruns logged (at most one line per second):"
+    grep 'tick of step .* late' "$OUT/run/logs/plant_sim.log" | head -n 20 | sed 's/^/    /'
+fi
 for f in "$OUT"/run/logs/agents_*.log "$OUT/run/logs/pilot.log"; do
     # an agent's verdict counts what it had counted at its last input: the sensor and steering
     # timeouts after it are the silence once the plant and the pilot stopped (both printed)

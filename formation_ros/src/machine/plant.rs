@@ -524,10 +524,19 @@ impl PlantMachine {
             return out;
         }
         let dt = self.clock.dt();
+        let k = self.k;
         if now - next_tick > dt {
             self.counters.bump(Reason::Overrun);
+            out.push(Action::warn(
+                Reason::Overrun,
+                format!(
+                    "tick of step {k} {:.1} ms late (more than one period of {} ms): skipping {} missed tick(s)",
+                    (now - next_tick) * 1e3,
+                    dt * 1e3,
+                    ((now - next_tick) / dt).floor()
+                ),
+            ));
         }
-        let k = self.k;
         out.push(Action::Publish(PlantStep::Publish(k)));
         self.ticks[k as usize % LATENCY_WINDOW] = (k, now);
         let mut u = Vec::with_capacity(self.n);
@@ -882,6 +891,50 @@ mod tests {
         }
         assert!(m.done());
         assert_eq!(m.latency().summary(), None);
+    }
+
+    /// Real time: a tick more than one period late is counted and logged (rate-limited) with
+    /// its step and lateness, and the ticks it missed are skipped on the first tick's grid.
+    #[test]
+    fn realtime_counts_and_logs_an_overrun_and_keeps_the_grid() {
+        use crate::machine::Level;
+        let mut m = machine(true, 10, 0);
+        m.start(0.0);
+        for i in 0..4 {
+            m.on_input(0.0, cmd(i, 0, 1.0));
+        }
+        m.on_input(0.0, steer(0));
+        m.on_tick(0.0);
+        m.published();
+        // step 1 is due at 10 ms; a tick 2.5 ms late is no overrun
+        assert_eq!(m.poll_timeout(), Some(DT));
+        let out = m.on_tick(DT + 0.0025);
+        assert_eq!(m.counters().get(Reason::Overrun), 0);
+        assert!(!out.iter().any(|a| matches!(a, Action::Log { .. })));
+        m.published();
+        // step 2 is due at 20 ms; woken 35 ms late: 3 ticks missed, the next on the grid
+        let out = m.on_tick(2.0 * DT + 0.035);
+        assert_eq!(steps_of(&out), vec![PlantStep::Publish(2)]);
+        assert_eq!(m.counters().get(Reason::Overrun), 1);
+        let logs: Vec<_> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Log { level, limit, text } => Some((*level, *limit, text.clone())),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(logs.len(), 1, "{logs:?}");
+        assert_eq!(logs[0].0, Level::Warn);
+        assert_eq!(logs[0].1, Some(Reason::Overrun));
+        assert!(
+            logs[0].2.starts_with("tick of step 2 35.0 ms late")
+                && logs[0].2.contains("skipping 3"),
+            "{}",
+            logs[0].2
+        );
+        m.published();
+        let next = m.poll_timeout().unwrap();
+        assert!((next - 6.0 * DT).abs() < 1e-12, "next tick at {next}");
     }
 
     #[test]
