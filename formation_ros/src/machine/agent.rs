@@ -473,7 +473,9 @@ impl AgentMachine {
             } else {
                 self.drop_input(
                     Reason::MeasurementDuplicate,
-                    format!("a second measurement delta_{i}{j} of step {k} (the newer is kept)"),
+                    format!(
+                        "the earlier measurement delta_{i}{j} of step {k} (a second sample of that edge and step replaced it)"
+                    ),
                     out,
                 );
             }
@@ -1212,7 +1214,7 @@ mod tests {
         assert_eq!(m.counters().get(Reason::MeasurementDuplicate), 1);
         assert!(
             out.iter().any(|a| matches!(a, Action::Log { text, .. }
-                if text.contains("a second measurement delta_12 of step 1"))),
+                if text.contains("the earlier measurement delta_12 of step 1 (a second sample"))),
             "{out:?}"
         );
         assert_eq!(m.counters().get(Reason::MeasurementRepeated), 1);
