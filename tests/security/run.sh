@@ -139,7 +139,10 @@ bash "$SCRIPT" --scenario sim1 --duration "$REALTIME_SECONDS" --realtime --agent
 wait_stepping "$S" || die "the secured real-time formation did not start stepping: $(tail -5 "$S.log")"
 sleep 1
 PROBE="$BIN/graph_probe"
-FORMATION_PROBE_CALL_TIMEOUT=5 "${SEC[@]}" ROS_SECURITY_KEYSTORE="$KS" ROS_SECURITY_ENCLAVE_OVERRIDE=/viewer "$PROBE" 6 /pilot >"$OUT/probe_viewer.json" 2>"$OUT/probe_viewer.log" & P1=$!
+# the viewer: 6 s of listening, then up to 10 s for the pilot's parameter service and 10 s for
+# its answer (in one of 13 runs, 2026-12-25, 5 s and 5 s were not enough: the secured
+# handshakes of the viewer with the formation's participants finish at different times)
+"${SEC[@]}" ROS_SECURITY_KEYSTORE="$KS" ROS_SECURITY_ENCLAVE_OVERRIDE=/viewer "$PROBE" 6 /pilot >"$OUT/probe_viewer.json" 2>"$OUT/probe_viewer.log" & P1=$!
 FORMATION_PROBE_CALL_TIMEOUT=1 "$PROBE" 5 /pilot >"$OUT/probe_plain.json" 2>"$OUT/probe_plain.log" & P2=$!
 FORMATION_PROBE_CALL_TIMEOUT=1 "${SEC[@]}" ROS_SECURITY_KEYSTORE="$OUT/rogue" ROS_SECURITY_ENCLAVE_OVERRIDE=/viewer "$PROBE" 5 /pilot >"$OUT/probe_rogue.json" 2>"$OUT/probe_rogue.log" & P3=$!
 intruder "$OUT/intruder_plain.log" env || true
@@ -172,7 +175,9 @@ check "a pilot_node with the /intruder enclave (no publish permission) cannot cr
 # the formation's nodes and /rosout loggers a probe saw, and the pilot's parameters it listed
 # (unauthenticated participants do see each other: the probe and the plain second pilot)
 jq_nodes() { python3 -c "import json,re,sys; d=json.load(open(sys.argv[1])); f=lambda n: re.fullmatch('/?(agent_[0-9]+|pilot|plant_sim)', n); print(len([n for n in d['nodes'] if f(n)]), len(d['parameters']), len([n for n in d['rosout_loggers'] if f(n)]))" "$1"; }
-check "control: the viewer (an enclave of the keystore) sees the formation's /rosout and lists the pilot's parameters: $(jq_nodes "$OUT/probe_viewer.json" 2>/dev/null)" \
+# when the viewer first heard each logger and got the parameter list (s after it started)
+jq_times() { python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print('heard', ', '.join(f'{k} {v:.1f} s' for k, v in d['rosout_first_heard_s'].items()) or 'none', '; listed after', 'never' if d['parameters_listed_after_s'] is None else f\"{d['parameters_listed_after_s']:.1f} s\")" "$1"; }
+check "control: the viewer (an enclave of the keystore) sees the formation's /rosout and lists the pilot's parameters: $(jq_nodes "$OUT/probe_viewer.json" 2>/dev/null) ($(jq_times "$OUT/probe_viewer.json" 2>/dev/null))" \
     "read -r _ p l < <(jq_nodes '$OUT/probe_viewer.json') && [ \$p -gt 0 ] && [ \$l -gt 0 ]"
 check "an unauthenticated (plain) participant sees no node, no log, no parameter: $(jq_nodes "$OUT/probe_plain.json" 2>/dev/null)" \
     "[ \"\$(jq_nodes '$OUT/probe_plain.json')\" = '0 0 0' ]"

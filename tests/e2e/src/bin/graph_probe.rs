@@ -6,8 +6,9 @@
 //! first PARAM to a new string (set_parameters). Prints one JSON object. With
 //! `FORMATION_PROBE_EXPECT=/a,/b` it stops collecting as soon as those nodes (and loggers of
 //! their base names) were all seen; `FORMATION_PROBE_CALL_TIMEOUT=S` bounds each service wait
-//! and call (default 10 s). The e2e tests run it inside the private network namespace
-//! only (it opens DDS with the environment's discovery settings).
+//! and call (default 10 s). The JSON also says when each `/rosout` logger was first heard and
+//! when the parameter list arrived (s after the probe started). The e2e tests run it inside the
+//! private network namespace only (it opens DDS with the environment's discovery settings).
 
 use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
@@ -87,6 +88,7 @@ async fn main() {
     let expect: Vec<String> = std::env::var("FORMATION_PROBE_EXPECT")
         .map(|s| s.split(',').map(|x| x.to_string()).collect())
         .unwrap_or_default();
+    let start = std::time::Instant::now();
     let env = DdsEnv::from_env().expect("environment");
     let ctx = create_context(&env).expect("context");
     let mut node = ctx
@@ -149,6 +151,8 @@ async fn main() {
         .expect("reader");
     let participants: RefCell<BTreeMap<String, Vec<String>>> = RefCell::new(BTreeMap::new());
     let loggers: RefCell<BTreeSet<String>> = RefCell::new(BTreeSet::new());
+    // when each logger was first heard, s after the probe started (slow secured discovery)
+    let first_heard: RefCell<BTreeMap<String, f64>> = RefCell::new(BTreeMap::new());
     let node_names =
         || -> BTreeSet<String> { participants.borrow().values().flatten().cloned().collect() };
     let all_seen = || {
@@ -180,6 +184,10 @@ async fn main() {
                 let mut s = Box::pin(sub.async_stream());
                 while let Some(r) = s.next().await {
                     if let Ok((log, _)) = r {
+                        first_heard
+                            .borrow_mut()
+                            .entry(log.name.clone())
+                            .or_insert_with(|| start.elapsed().as_secs_f64());
                         loggers.borrow_mut().insert(log.name);
                         if all_seen() {
                             return;
@@ -203,8 +211,9 @@ async fn main() {
         },
     )
     .await
-    .map(|r| r.result.names)
-    .unwrap_or_default();
+    .map(|r| r.result.names);
+    let listed_after = names.as_ref().map(|_| start.elapsed().as_secs_f64());
+    let names = names.unwrap_or_default();
     let values = call(
         &get,
         &node,
@@ -274,6 +283,8 @@ async fn main() {
         "nodes": nodes.into_iter().collect::<Vec<_>>(),
         "parameters": names,
         "rosout_loggers": loggers.take().into_iter().collect::<Vec<_>>(),
+        "rosout_first_heard_s": first_heard.take(),
+        "parameters_listed_after_s": listed_after,
         "values": params
             .iter()
             .zip(values)
