@@ -674,6 +674,18 @@ mod tests {
         )))
     }
 
+    /// A real-time machine of `steps` steps, started at 0 s, with every agent's and the
+    /// pilot's answer to step 0 in.
+    fn answered_step_0(steps: u64) -> PlantMachine {
+        let mut m = machine(true, steps, 0);
+        m.start(0.0);
+        for i in 0..4 {
+            m.on_input(0.0, cmd(i, 0, 1.0));
+        }
+        m.on_input(0.0, steer(0));
+        m
+    }
+
     fn steps_of(out: &[PlantAction]) -> Vec<PlantStep> {
         out.iter()
             .filter_map(|a| match a {
@@ -822,12 +834,7 @@ mod tests {
     /// commands of step k move it.
     #[test]
     fn realtime_publishes_a_step_before_applying_it() {
-        let mut m = machine(true, 10, 0);
-        m.start(0.0);
-        for i in 0..4 {
-            m.on_input(0.0, cmd(i, 0, 1.0));
-        }
-        m.on_input(0.0, steer(0));
+        let mut m = answered_step_0(10);
         let p0 = m.plant().positions().to_vec();
         let out = m.on_tick(0.0);
         assert_eq!(steps_of(&out), vec![PlantStep::Publish(0)]);
@@ -847,12 +854,7 @@ mod tests {
     /// the warm-up's step 0, commands for steps older than the window and lockstep are not.
     #[test]
     fn realtime_measures_the_loop_latency_from_the_tick_of_the_commands_step() {
-        let mut m = machine(true, 200, 0);
-        m.start(0.0);
-        for i in 0..4 {
-            m.on_input(0.0, cmd(i, 0, 1.0));
-        }
-        m.on_input(0.0, steer(0));
+        let mut m = answered_step_0(200);
         // ticks every 10 ms; agent i answers step k after (i + 1) ms, agent 4 also
         // answers step k once more, 70 steps late, which is outside the window
         for k in 0..100u64 {
@@ -898,12 +900,7 @@ mod tests {
     #[test]
     fn realtime_counts_and_logs_an_overrun_and_keeps_the_grid() {
         use crate::machine::Level;
-        let mut m = machine(true, 10, 0);
-        m.start(0.0);
-        for i in 0..4 {
-            m.on_input(0.0, cmd(i, 0, 1.0));
-        }
-        m.on_input(0.0, steer(0));
+        let mut m = answered_step_0(10);
         m.on_tick(0.0);
         m.published();
         // step 1 is due at 10 ms; a tick 2.5 ms late is no overrun
