@@ -212,7 +212,6 @@ async fn run() -> Result<()> {
     let mut publishers = Vec::new();
     let mut steering_reader = None;
     let mut diagnostics_pub = None;
-    let mut measurements = Vec::new();
     for (idx, (m, (ns, name))) in machines.iter().zip(&identities).enumerate() {
         let i = m.number();
         let mut rn = RosNode::new(
@@ -232,7 +231,7 @@ async fn run() -> Result<()> {
                 &topics::relative_position(i, j + 1),
                 data_qos.clone(),
             )?;
-            measurements.push(((idx, j), sub));
+            node::forward(sub, tx.clone(), move |r| Ev::Measurement(idx, j, r));
         }
         // the steering broadcast: one reader per process (on the first hosted agent's node),
         // handed to every hosted agent in the loop below
@@ -272,10 +271,6 @@ async fn run() -> Result<()> {
         ));
         nodes.push(rn);
     }
-    // every hosted agent's measurement readers from one task (see `forward_each`)
-    node::forward_each(measurements, tx.clone(), |(idx, j), r| {
-        Ev::Measurement(idx, j, r)
-    });
     drop(tx);
 
     let t0 = Instant::now();

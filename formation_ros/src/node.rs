@@ -181,43 +181,6 @@ where
     });
 }
 
-/// Like [`forward`] for many readers of one message type, from a single tokio task:
-/// `wrap(key, sample)` for each sample of the reader given with `key`. Ends when the receiver
-/// is dropped or every reader has ended.
-///
-/// Why one task: RustDDS's receiving thread wakes a reader's async stream for each sample it
-/// stores, and waking a task of the node's tokio runtime from that foreign thread writes the
-/// runtime's eventfd (`mio::Waker::wake`) each time. With one task per reader, the 100
-/// commands plant_sim receives in a step at N = 100 (or the measurements of an agent process)
-/// were 100 such writes: 5 % of plant_sim's CPU and 8 % of an agent process's in a profile.
-/// Here the readers' wakers are the sub-wakers of one `SelectAll`, whose parent task is woken
-/// once until it runs again: a burst of samples costs one write.
-pub fn forward_each<K, T, E, F>(
-    subs: Vec<(K, Subscription<T>)>,
-    tx: tokio::sync::mpsc::UnboundedSender<E>,
-    wrap: F,
-) where
-    K: Clone + Send + Sync + 'static,
-    T: RosMessage + Send + Sync + 'static,
-    E: Send + 'static,
-    F: Fn(K, std::result::Result<T, String>) -> E + Send + 'static,
-{
-    tokio::spawn(async move {
-        let mut all = futures::stream::select_all(subs.iter().map(|(key, sub)| {
-            let key = key.clone();
-            Box::pin(
-                sub.async_stream()
-                    .map(move |r| (key.clone(), r.map(|(m, _info)| m))),
-            )
-        }));
-        while let Some((key, r)) = all.next().await {
-            if tx.send(wrap(key, r.map_err(|e| e.to_string()))).is_err() {
-                break;
-            }
-        }
-    });
-}
-
 /// Like [`forward`], with the GUID of the writer that sent each sample (DDS `MessageInfo`):
 /// `wrap(Ok((msg, writer)))`.
 pub fn forward_with_writer<T, E, F>(

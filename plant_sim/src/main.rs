@@ -835,15 +835,13 @@ async fn run() -> Result<()> {
         None => None,
     };
     let (tx, mut rx) = mpsc::unbounded_channel();
-    let mut commands = Vec::with_capacity(n);
     for i in 0..n {
         let sub = rn.subscription::<AccelStamped>(
             &topics::cmd_accel(i + 1),
             qos::reader(realtime, false),
         )?;
-        commands.push((i, sub));
+        node::forward(sub, tx.clone(), move |r| Ev::Command(i, r));
     }
-    node::forward_each(commands, tx.clone(), Ev::Command);
     let sub = rn.subscription::<SteeringCommand>(topics::STEERING, qos::reader(realtime, false))?;
     node::forward(sub, tx, Ev::Steering);
     if s.parameter_services {
