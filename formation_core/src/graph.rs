@@ -18,6 +18,10 @@ use crate::linalg;
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensingGraph {
     weights: DMatrix<f64>,
+    /// [`SensingGraph::edges`], computed once: the plant's formation error of every step
+    /// iterates them, and scanning the N x N weights each time was 5 % of plant_sim's step
+    /// thread at N = 100 (perf).
+    edges: Vec<(usize, usize)>,
 }
 
 impl SensingGraph {
@@ -84,7 +88,11 @@ impl SensingGraph {
             }
         }
         check_spanning_tree(&w)?;
-        Ok(SensingGraph { weights: w })
+        let edges = (0..n)
+            .flat_map(|i| (0..n).map(move |j| (i, j)))
+            .filter(|&(i, j)| i != j && w[(i, j)] > 0.0)
+            .collect();
+        Ok(SensingGraph { weights: w, edges })
     }
 
     /// Number of agents N.
@@ -116,17 +124,8 @@ impl SensingGraph {
     }
 
     /// All measurement edges `(i, j)` (agent i measures p_i - p_j), sorted.
-    pub fn edges(&self) -> Vec<(usize, usize)> {
-        let n = self.len();
-        let mut e = Vec::new();
-        for i in 0..n {
-            for j in 0..n {
-                if i != j && self.weights[(i, j)] > 0.0 {
-                    e.push((i, j));
-                }
-            }
-        }
-        e
+    pub fn edges(&self) -> &[(usize, usize)] {
+        &self.edges
     }
 
     /// Laplacian (14): `L = D - A`.

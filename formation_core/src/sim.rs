@@ -228,7 +228,7 @@ pub fn simulate_discrete(
             plant.step(&u)?;
         }
     }
-    Ok(SimResult::from_records(dof, dt, edges, records))
+    Ok(SimResult::from_records(dof, dt, edges.to_vec(), records))
 }
 
 /// Formation errors `e_ij = (p_i - p_j) - R(q^F)(delta-bar_i - delta-bar_j)` at positions `p`

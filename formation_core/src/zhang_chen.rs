@@ -694,7 +694,7 @@ pub fn simulate(
             plant.step(&u)?;
         }
     }
-    Ok(SimResult::from_records(dof, dt, edges, records))
+    Ok(SimResult::from_records(dof, dt, edges.to_vec(), records))
 }
 
 /// Formation errors relative to one agent, over a run (the quantities of Figs. 7 and 9).

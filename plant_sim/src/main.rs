@@ -718,7 +718,7 @@ async fn run() -> Result<()> {
             "actuator_lag: {e} (the first-order lag of every agent's acceleration, s)"
         ))
     })?;
-    let edges = formation.graph.edges();
+    let edges = formation.graph.edges().to_vec();
     let silence = match cfg.silence {
         Some((i, j, at, length)) => {
             let e = edges.iter().position(|&x| x == (i, j)).ok_or_else(|| {

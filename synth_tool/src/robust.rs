@@ -268,7 +268,7 @@ pub fn single_edge_loss(
 ) -> (Vec<((usize, usize), SensingGraph)>, Vec<(usize, usize)>) {
     let mut with = Vec::new();
     let mut without = Vec::new();
-    for (i, j) in graph.edges() {
+    for &(i, j) in graph.edges() {
         let mut w = graph.weights().clone();
         w[(i, j)] = 0.0;
         match SensingGraph::new(w, "single_edge_loss") {

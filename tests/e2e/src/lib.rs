@@ -379,7 +379,7 @@ pub mod runlog {
             .map(|step| {
                 let p = |i: usize| [step[i][2], step[i][3]];
                 let mut worst = 0.0f64;
-                for (i, j) in f.graph.edges() {
+                for &(i, j) in f.graph.edges() {
                     let e = [
                         p(i)[0] - p(j)[0] - (f.shape[i].x - f.shape[j].x),
                         p(i)[1] - p(j)[1] - (f.shape[i].y - f.shape[j].y),

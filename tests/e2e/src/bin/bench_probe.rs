@@ -214,7 +214,7 @@ async fn rtlat(config: &str) {
     let mut node = new_node(&ctx, "bench_rtlat");
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
     let edges = formation.graph.edges();
-    for &(i, j) in &edges {
+    for &(i, j) in edges {
         let sub = subscription::<Vector3Stamped>(
             &mut node,
             &topics::relative_position(i + 1, j + 1),
