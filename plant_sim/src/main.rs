@@ -94,7 +94,7 @@ formation_ros::typed_settings! {
         startup_timeout: f64 = "60",
         /// publish /formation/markers every this many steps (0: never)
         markers_every: i64 = "10",
-        /// publish /agent_<i>/odom every this many steps (0: never; -1: scale with N, every ceil(N/4) steps, at most 4 odometry messages per step in all: every step up to 4 agents, every 25th at N = 100)
+        /// publish /agent_<i>/odom every this many steps (0: never; -1: scale with N, every ceil(N/4) steps, at most 4 odometry messages per step in all: every step up to 4 agents, every 25th at N = 100; agent i at the steps k = i-1 mod odom_every)
         odom_every: i64 = "-1",
         /// publish /diagnostics once per second of wall time
         diagnostics: bool = "true",
@@ -124,6 +124,15 @@ const FIGURE_RECORDS: usize = 20_000;
 
 /// `odom_every = -1`: odometry of all agents together at most this many messages per step.
 const ODOM_PER_STEP: usize = 4;
+
+/// Whether agent `i` (from 0) publishes its odometry at step `k` with `--odom-every every`
+/// (> 0): every `every` steps, staggered by agent (agent i at the steps k = i mod every), so
+/// that N agents send at most ceil(N / every) messages a step instead of all N in one step.
+/// In real time at N = 100 (every 25th step) the burst of 100 on one step in 25 delayed that
+/// step's commands by about 1.7 ms (plant_sim's per-command loop latency, measured).
+fn odometry_due(k: u64, i: usize, every: u64) -> bool {
+    k % every == i as u64 % every
+}
 
 struct Outputs {
     csv: Option<std::io::BufWriter<std::fs::File>>,
@@ -376,8 +385,11 @@ impl Io {
                 true,
             );
         }
-        if self.odom_every > 0 && k.is_multiple_of(self.odom_every) {
+        if self.odom_every > 0 {
             for (i, p) in self.odom.iter().enumerate() {
+                if !odometry_due(k, i, self.odom_every) {
+                    continue;
+                }
                 let o = convert::odometry(
                     stamp,
                     &self.agent_frames[i],
@@ -982,6 +994,8 @@ async fn run() -> Result<()> {
             }
             ev = rx.recv() => {
                 let Some(ev) = ev else { break 'run };
+                // the time of arrival, before the recording's serialization of the input
+                let arrived = now();
                 let k = machine.step();
                 let input = match ev {
                     Ev::Command(i, r) => {
@@ -997,7 +1011,7 @@ async fn run() -> Result<()> {
                         PlantInput::Steering(r)
                     }
                 };
-                actions = machine.on_input(now(), input);
+                actions = machine.on_input(arrived, input);
             }
             _ = tokio::time::sleep_until(wake), if deadline.is_some() => {
                 actions = machine.on_tick(now());
@@ -1147,4 +1161,34 @@ async fn run() -> Result<()> {
 
 fn main() {
     formation_ros::main_with(PROGRAM, run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::odometry_due;
+
+    #[test]
+    fn odometry_is_staggered_by_agent_and_keeps_each_agents_period() {
+        // N = 100 at every 25th step: 4 messages every step, each agent every 25 steps
+        for k in 0..100u64 {
+            let due: Vec<usize> = (0..100).filter(|&i| odometry_due(k, i, 25)).collect();
+            assert_eq!(due.len(), 4, "step {k}: {due:?}");
+        }
+        for i in 0..100 {
+            let steps: Vec<u64> = (0..100u64).filter(|&k| odometry_due(k, i, 25)).collect();
+            assert_eq!(steps.len(), 4, "agent {i}");
+            assert!(
+                steps.windows(2).all(|w| w[1] - w[0] == 25),
+                "agent {i}: {steps:?}"
+            );
+            assert_eq!(steps[0], i as u64 % 25);
+        }
+        // every step: every agent every step
+        assert!((0..10u64).all(|k| (0..7).all(|i| odometry_due(k, i, 1))));
+        // N = 3 with every 4: agents 1-3 at steps 0-2, none at step 3
+        let per_step: Vec<usize> = (0..4u64)
+            .map(|k| (0..3).filter(|&i| odometry_due(k, i, 4)).count())
+            .collect();
+        assert_eq!(per_step, vec![1, 1, 1, 0]);
+    }
 }
