@@ -72,13 +72,21 @@ pub use error::{Error, Result};
 
 /// Runs `f` on a single-threaded tokio runtime and exits the process with its verdict: 0, or
 /// the error printed as `<program>: error: ...` and [`Error::exit_code`].
+///
+/// The runtime has tokio's timers and no I/O driver: nothing in the nodes does I/O through
+/// tokio (DDS runs on RustDDS's own threads; signals come through [`shutdown_signal`]'s
+/// thread). That matters for the hand-over of every received sample: RustDDS's thread wakes
+/// the reader's task, and with an I/O driver each such wake from another thread writes the
+/// driver's eventfd, one system call per sample (plant_sim receives 100 commands a step at
+/// N = 100), whether or not the runtime was already awake. Without one, a wake is an atomic
+/// swap, plus one futex wake when the runtime's thread was parked.
 pub fn main_with<F, Fut>(program: &str, f: F) -> !
 where
     F: FnOnce() -> Fut,
     Fut: std::future::Future<Output = Result<()>>,
 {
     let rt = match tokio::runtime::Builder::new_current_thread()
-        .enable_all()
+        .enable_time()
         .build()
     {
         Ok(rt) => rt,
@@ -99,19 +107,32 @@ where
     std::process::exit(code)
 }
 
-/// Waits for SIGINT or SIGTERM.
-pub async fn shutdown_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
-    match (
-        signal(SignalKind::interrupt()),
-        signal(SignalKind::terminate()),
-    ) {
-        (Ok(mut i), Ok(mut t)) => {
-            tokio::select! {
-                _ = i.recv() => {},
-                _ = t.recv() => {},
-            }
+/// Completes on the first SIGINT or SIGTERM after this call.
+///
+/// The handlers are installed now, not when the future is first polled, so a signal between
+/// the two is not lost; from then on neither signal terminates the process by itself. A thread
+/// of its own waits for them (signal-hook's self-pipe) and wakes the task awaiting the future,
+/// since [`main_with`]'s runtime has no I/O driver for tokio's signal handling. If the handlers
+/// or the thread cannot be set up, the future never completes.
+pub fn shutdown_signal() -> impl std::future::Future<Output = ()> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let waiting = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])
+        .ok()
+        .and_then(|mut signals| {
+            std::thread::Builder::new()
+                .name("signals".into())
+                .spawn(move || {
+                    if signals.forever().next().is_some() {
+                        let _ = tx.send(());
+                    }
+                })
+                .ok()
+        })
+        .is_some();
+    async move {
+        if !waiting || rx.await.is_err() {
+            std::future::pending::<()>().await
         }
-        _ => std::future::pending::<()>().await,
     }
 }
