@@ -197,7 +197,7 @@ run_formation() {
     PIDS+=($plant)
     # CPU of the agent processes in the stepping phase only (not start-up and discovery): from
     # the plant's "running" / "stepping on the wall clock" line to its exit
-    # and, every 0.25 s, "wall-time rows-of-trajectory.csv agent-CPU-ns" into dir/progress
+    # and, every 0.25 s (real time: 1 s), "wall-time rows-of-trajectory.csv agent-CPU-ns" into dir/progress
     local cpu0="" next=0 now
     : >"$dir/progress"
     while kill -0 "$plant" 2>/dev/null; do
@@ -211,7 +211,9 @@ run_formation() {
             [ "$rt" = 1 ] || rows=$(wc -l <"$dir/trajectory.csv" 2>/dev/null || echo 0)
             echo "$now $rows $(agents_cpu_ns "${agents[@]}")" >>"$dir/progress"
             rss_kb "${agents[@]}" >"$dir/rss"
-            next=$((now + 250000000))
+            # lockstep: every 0.25 s (the second half's rate); real time: every 1 s, since
+            # each sample's awk forks on the cores the loop's latency is measured on
+            if [ "$rt" = 1 ]; then next=$((now + 1000000000)); else next=$((now + 250000000)); fi
         fi
         snooze 0.05
     done
