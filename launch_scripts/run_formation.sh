@@ -15,7 +15,11 @@
 #       [--agents-per-process K] [--out DIR] [--realtime] [--network] [--bin-dir DIR]
 #       [--respawn [--respawn-delay S]] [--namespace /NS] [--no-clock] [--wrap CMD]
 #       [--plant-args "..."] [--pilot-args "..."] [--agent-args "..."] [--secure KEYSTORE]
+#       [--rt-priority P]
 #
+# --rt-priority P runs every node under SCHED_FIFO at priority P (1-99; each node's
+# `--rt-priority`, formation_ros::sched): what a real-time run on a loaded machine wants (README,
+# "Many agents"). It needs root or an rtprio limit of at least P; a node refused it exits at once.
 # --secure KEYSTORE: DDS Security (SROS2), ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce,
 # ROS_SECURITY_KEYSTORE=KEYSTORE, and each process its enclave /formation/<name> (logs' names:
 # plant_sim, pilot, agent_<i> or agents_<a>-<b>): scripts/make_keystore.sh KEYSTORE --agents N
@@ -63,8 +67,9 @@ NAMESPACE=""
 NO_CLOCK=0
 WRAP=""
 SECURE=""
+RT_PRIORITY=0
 
-usage() { sed -n '2,41p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,47p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_formation: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -86,10 +91,12 @@ while [ $# -gt 0 ]; do
         --pilot-args) PILOT_ARGS="${2?}"; shift 2 ;;
         --agent-args) AGENT_ARGS="${2?}"; shift 2 ;;
         --secure) SECURE="${2:?--secure needs a keystore directory}"; shift 2 ;;
+        --rt-priority) RT_PRIORITY="${2:?--rt-priority needs a priority (1-99)}"; shift 2 ;;
         -h|--help) usage; exit 0 ;;
         *) die "unknown argument \`$1\` (see --help)" ;;
     esac
 done
+[[ "$RT_PRIORITY" =~ ^([0-9]|[1-9][0-9])$ ]] || die "--rt-priority must be a SCHED_FIFO priority 1-99 (0: the default scheduler), got \`$RT_PRIORITY\`"
 [[ "$K" =~ ^[1-9][0-9]*$ ]] || die "--agents-per-process must be a positive integer, got \`$K\`"
 [[ "$RESPAWN_DELAY" =~ ^[0-9]+([.][0-9]+)?$ ]] || die "--respawn-delay must be a number of seconds, got \`$RESPAWN_DELAY\`"
 if [ -n "$NAMESPACE" ]; then
@@ -131,6 +138,7 @@ if [ -n "$SECURE" ]; then
     export ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce ROS_SECURITY_KEYSTORE="$SECURE"
 fi
 common=(--config "$CONFIG")
+[ "$RT_PRIORITY" != 0 ] && common+=(--rt-priority "$RT_PRIORITY")
 mode=()
 [ "$REALTIME" = 1 ] && mode=(--realtime)
 # the ROS arguments come last: after the --*-args, which may open their own --ros-args

@@ -23,7 +23,10 @@
 #     processes of 10 (`rt100`, --rt-seconds): overruns (plant_sim's `overrun` counter, target
 #     < 1 % of the steps), loop latency p50/p99 (the plant's, as for N=4; target p99 <= 5 ms;
 #     with --probe-many also bench_probe's, whose process then receives every sample of the
-#     run beside the nodes), agent CPU (% of one core) and resident memory (VmRSS) per agent; `rtmax`: real
+#     run beside the nodes), agent CPU (% of one core) and resident memory (VmRSS) per agent;
+#     `rt100fifo`: the same with every node under SCHED_FIFO (`--rt-priority`, 10 unless
+#     --rt-priority P says otherwise; --rt-priority P also applies to every other real-time
+#     run, whose rows then say "SCHED_FIFO P"); `rtmax`: real
 #     time with 10 processes for N = 20, 40, ..., 100 (swarm formations of N/5 clusters of 5 from
 #     scripts/gen_swarm_formation.py, gains (43)), the largest N with < 1 % overruns and
 #     latency p99 <= 5 ms;
@@ -45,7 +48,8 @@
 #   scripts/bench_runtime.sh [--repeats R] [--steps4 S] [--steps50 S] [--rt-seconds T]
 #                            [--samples N] [--settle S] [--steps-loss S] [--out DIR]
 #                            [--steps100 S] [--probe-many] [--only ref|rtt|lock4|lock50|lock50np|rt|lock100|
-#                             lock100x1|lock100x100|rt100|rtmax|lossy|sec]...
+#                             lock100x1|lock100x100|rt100|rt100fifo|rtmax|lossy|sec]...
+#                            [--rt-priority P]
 #
 # lock50np is lock50 with the agents' parameter services off (an ablation: ros2-client gives each
 # node's spinner 6 service readers and a /clock reader, and RustDDS matches every received
@@ -68,6 +72,7 @@ SETTLE=1
 STEPSLOSS=2000
 OUT="$ROOT/target/bench"
 PROBE_MANY=0
+RTPRIO=0
 ONLY=()
 die() { echo "bench_runtime: $*" >&2; exit 2; }
 ARGS=("$@")
@@ -84,6 +89,7 @@ while [ $# -gt 0 ]; do
         --only) ONLY+=("${2:?}"); shift 2 ;;
         --steps-loss) STEPSLOSS="${2:?}"; shift 2 ;;
         --probe-many) PROBE_MANY=1; shift ;;
+        --rt-priority) RTPRIO="${2:?}"; shift 2 ;;
         -h|--help) sed -n '2,/^set -uo/p' "$0" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument \`$1\`" ;;
     esac
@@ -163,6 +169,7 @@ run_formation() {
     n=$(awk '/^weights:/{w=1;next} w&&/^[[:space:]]*-/{n++;next} w&&/^[^[:space:]#]/{exit} END{print n+0}' "$config")
     dt=$(awk '/^sample_time:/{print $2}' "$config"); dt=${dt:-0.01}
     [ "$rt" = 1 ] && mode=(--realtime)
+    [ "$rt" = 1 ] && [ "$RTPRIO" != 0 ] && mode+=(--rt-priority "$RTPRIO")
     local agents=() a=1 b
     while [ $a -le "$n" ]; do
         b=$((a + k - 1)); [ $b -gt "$n" ] && b=$n
@@ -389,22 +396,35 @@ realtime_many() { # config gains scenario k n tag
         echo "$tag run $r: overruns $(tail -n1 "$OUT/$tag.over") %, latency (plant) p50 $(tail -n1 "$OUT/$tag.p50") us, p99 $(tail -n1 "$OUT/$tag.p99") us$([ "$PROBE_MANY" = 1 ] && echo ", (probe) p50 $(tail -n1 "$OUT/$tag.pp50") us, p99 $(tail -n1 "$OUT/$tag.pp99") us"), agent CPU $(tail -n1 "$OUT/$tag.cpu") %, RSS $(tail -n1 "$OUT/$tag.rss") MB per agent" >&2
     done
 }
-if want rt100; then
-    realtime_many config/swarm100.yaml config/gains_swarm100.yaml converge 10 100 rt100
-    o=$(median <"$OUT/rt100.over"); p99=$(median <"$OUT/rt100.p99")
-    row "real time N=100 (swarm100, 100 Hz, 10 processes of 10, ${RT_SECONDS} s): overrun steps" "< 1 %" \
-        "$o % ($(awk -v v="$o" 'BEGIN{print (v != "n/a" && v < 1) ? "yes" : "no"}'))" "$(range <"$OUT/rt100.over")"
-    row "real time N=100: tick of step k -> command k received (the plant's command_latency)" "p99 <= 5 ms" \
-        "p50 $(median <"$OUT/rt100.p50") us, p99 $p99 us ($(met "$p99" "<=" 5000))" \
-        "p50 $(range <"$OUT/rt100.p50"), p99 $(range <"$OUT/rt100.p99")"
+# rt100's rows for TAG, its runs' scheduling named in LABEL
+rt100_rows() { # tag label
+    local tag="$1" label="$2" o p99
+    realtime_many config/swarm100.yaml config/gains_swarm100.yaml converge 10 100 "$tag"
+    o=$(median <"$OUT/$tag.over"); p99=$(median <"$OUT/$tag.p99")
+    row "real time N=100 (swarm100, 100 Hz, 10 processes of 10, ${RT_SECONDS} s, $label): overrun steps" "< 1 %" \
+        "$o % ($(awk -v v="$o" 'BEGIN{print (v != "n/a" && v < 1) ? "yes" : "no"}'))" "$(range <"$OUT/$tag.over")"
+    row "real time N=100, $label: tick of step k -> command k received (the plant's command_latency)" "p99 <= 5 ms" \
+        "p50 $(median <"$OUT/$tag.p50") us, p99 $p99 us ($(met "$p99" "<=" 5000))" \
+        "p50 $(range <"$OUT/$tag.p50"), p99 $(range <"$OUT/$tag.p99")"
     if [ "$PROBE_MANY" = 1 ]; then
-        row "real time N=100: plant publishes step k -> command k (bench_probe, a 13th process receiving every sample)" "-" \
-            "p50 $(median <"$OUT/rt100.pp50") us, p99 $(median <"$OUT/rt100.pp99") us" \
-            "p50 $(range <"$OUT/rt100.pp50"), p99 $(range <"$OUT/rt100.pp99")"
+        row "real time N=100, $label: plant publishes step k -> command k (bench_probe, a 13th process receiving every sample)" "-" \
+            "p50 $(median <"$OUT/$tag.pp50") us, p99 $(median <"$OUT/$tag.pp99") us" \
+            "p50 $(range <"$OUT/$tag.pp50"), p99 $(range <"$OUT/$tag.pp99")"
     fi
-    row "real time N=100: agent CPU / resident memory per agent" "-" \
-        "$(median <"$OUT/rt100.cpu") % of one core / $(median <"$OUT/rt100.rss") MB" \
-        "$(range <"$OUT/rt100.cpu") / $(range <"$OUT/rt100.rss")"
+    row "real time N=100, $label: agent CPU / resident memory per agent" "-" \
+        "$(median <"$OUT/$tag.cpu") % of one core / $(median <"$OUT/$tag.rss") MB" \
+        "$(range <"$OUT/$tag.cpu") / $(range <"$OUT/$tag.rss")"
+}
+sched_label() { if [ "$RTPRIO" = 0 ]; then echo "default scheduler"; else echo "SCHED_FIFO $RTPRIO"; fi; }
+if want rt100; then
+    rt100_rows rt100 "$(sched_label)"
+fi
+# rt100 with every node under SCHED_FIFO (--rt-priority, 10 unless given)
+if want rt100fifo; then
+    saved=$RTPRIO
+    [ "$RTPRIO" = 0 ] && RTPRIO=10
+    rt100_rows rt100fifo "$(sched_label)"
+    RTPRIO=$saved
 fi
 if want rtmax; then
     largest=0

@@ -64,6 +64,7 @@ pub mod qos;
 pub mod reason;
 pub mod record;
 pub mod ros_args;
+pub mod sched;
 pub mod settings;
 pub mod summary;
 pub mod topics;
