@@ -20,6 +20,8 @@
 #   publish_clock       plant_sim publishes /clock (false in all but one formation of a domain) [true]
 #   plant_sim           start plant_sim (false: real vehicles, or a simulator of your own) [true]
 #   out                 plant_sim --out: directory for trajectory.csv, run.mcap, ... ['': none]
+#   rt_priority         every node under SCHED_FIFO at this priority, 1-99 (--rt-priority; needs
+#                       CAP_SYS_NICE or an rtprio limit) [0: the default scheduler]
 #
 # `sensing`, `output` and `steering_point` are passed only when set (non-empty): at their
 # defaults the nodes' own defaults apply.
@@ -57,6 +59,7 @@ ARGUMENTS = [
     ('publish_clock', 'true', 'plant_sim publishes /clock (false for all but one formation of a domain)'),
     ('plant_sim', 'true', 'start plant_sim'),
     ('out', '', 'plant_sim --out directory (empty: write nothing)'),
+    ('rt_priority', '0', 'every node under SCHED_FIFO at this priority, 1-99 (0: the default scheduler)'),
 ]
 
 
@@ -121,7 +124,7 @@ def _selection(group):
 
 def plan(share_dir, config='', gains='', scenario='sim2', agents='all', agents_per_process='1',
          namespace='', realtime='false', sensing='', output='', steering_point='',
-         publish_clock='true', plant_sim='true', out=''):
+         publish_clock='true', plant_sim='true', out='', rt_priority='0'):
     """The processes to start, as dicts: package, executable, label, arguments, namespace."""
     config = config or os.path.join(share_dir, 'config', 'paper_case.yaml')
     gains = gains or os.path.join(share_dir, 'config', 'gains_paper.yaml')
@@ -131,6 +134,14 @@ def plan(share_dir, config='', gains='', scenario='sim2', agents='all', agents_p
     selected = parse_agents(agents, count_agents(config))
     ns = namespace.strip().strip('/')
     mode = ['--realtime'] if _flag(realtime, 'realtime') else []
+    try:
+        prio = int(rt_priority)
+    except ValueError:
+        prio = -1
+    if not 0 <= prio <= 99:
+        raise ValueError(f'rt_priority must be 0 (the default scheduler) or 1-99, got {rt_priority!r}')
+    if prio:
+        mode += ['--rt-priority', str(prio)]
     agent_extra = []
     if sensing.strip():
         agent_extra += ['--sensing', sensing.strip()]

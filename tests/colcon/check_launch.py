@@ -25,9 +25,9 @@ import subprocess
 import sys
 
 EXPECTED_ARGS = {'config', 'gains', 'scenario', 'agents', 'agents_per_process', 'namespace',
-                 'realtime', 'sensing', 'output', 'steering_point', 'publish_clock'}
+                 'realtime', 'sensing', 'output', 'steering_point', 'publish_clock', 'rt_priority'}
 # options passed only when their launch argument is set
-OPTIONAL = {'--sensing', '--output', '--steering-point', '--publish-clock'}
+OPTIONAL = {'--sensing', '--output', '--steering-point', '--publish-clock', '--rt-priority'}
 
 failures = []
 
@@ -180,6 +180,7 @@ def main():
          'realtime': 'true'},
         {'sensing': 'odometry', 'output': 'unicycle', 'namespace': 'team_b',
          'publish_clock': 'false'},
+        {'realtime': 'true', 'rt_priority': '20'},
     ]
     for case in cases:
         procs = mod.plan(share, **case)
@@ -223,6 +224,12 @@ def main():
             wanted = arg in case and case[arg] != ('true' if arg == 'publish_clock' else '')
             if passed != wanted:
                 fail(f'[{label}] {opt} {"passed" if passed else "not passed"} with {arg}={case.get(arg)!r}')
+        prio = case.get('rt_priority', '0')
+        for p in procs:
+            a = p['arguments']
+            got = a[a.index('--rt-priority') + 1] if '--rt-priority' in a else '0'
+            if got != prio:
+                fail(f'[{label}] {p["executable"]} --rt-priority {got}, want {prio}')
         print(f'ok: [{label}] ' + ', '.join(f'{p["executable"]}({p["label"]})' for p in procs))
 
     check_wiring(launch_file, share)
