@@ -22,18 +22,22 @@
 # record is split with --max-bag-duration): one indexed MCAP file holds an index per chunk in
 # memory until it is finished, which grows with the run. --plant-args replaces that default.
 #
-#   scripts/soak.sh [--seconds S] [--out DIR] [--plant-args "..."]   (e.g. "--record false")
+#   scripts/soak.sh [--seconds S] [--out DIR] [--plant-args "..."] [--rt-priority P]
+#   (--plant-args e.g. "--record false"; --rt-priority P: every node under SCHED_FIFO at P,
+#   run_formation.sh --rt-priority)
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 SECONDS_RUN=600
 OUT="$ROOT/target/soak"
 PLANT_ARGS="--record-split 60"
+RT_PRIORITY=0
 while [ $# -gt 0 ]; do
     case "$1" in
         --seconds) SECONDS_RUN="${2:?}"; shift 2 ;;
         --out) OUT="${2:?}"; shift 2 ;;
         --plant-args) PLANT_ARGS="${2?}"; shift 2 ;;
+        --rt-priority) RT_PRIORITY="${2:?}"; shift 2 ;;
         -h|--help) sed -n '2,/^[^#]/p' "$0" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "soak: unknown argument \`$1\`" >&2; exit 2 ;;
     esac
@@ -46,12 +50,13 @@ if [ "${FORMATION_E2E_IN_NETNS:-}" != 1 ]; then
         >"$OUT/swarm20.yaml" || exit 2
     ./target/release/synth_tool synth --config "$OUT/swarm20.yaml" --out "$OUT/gains_swarm20.yaml" \
         --quiet || exit 2
-    exec tests/e2e/run.sh --netns "$0" --seconds "$SECONDS_RUN" --out "$OUT" --plant-args "$PLANT_ARGS"
+    exec tests/e2e/run.sh --netns "$0" --seconds "$SECONDS_RUN" --out "$OUT" --plant-args "$PLANT_ARGS" \
+        --rt-priority "$RT_PRIORITY"
 fi
 
 launch_scripts/run_formation.sh --config "$OUT/swarm20.yaml" --gains "$OUT/gains_swarm20.yaml" \
     --scenario converge --realtime --agents-per-process 5 --out "$OUT/run" --plant-args "$PLANT_ARGS" \
-    >"$OUT/launch.log" 2>&1 &
+    --rt-priority "$RT_PRIORITY" >"$OUT/launch.log" 2>&1 &
 L=$!
 : >"$OUT/rss.tsv"; : >"$OUT/steal.tsv"
 t0=$SECONDS
