@@ -63,7 +63,7 @@ formation_ros::typed_settings! {
         join_quiet: f64 = "0.02",
         /// publish /diagnostics once per second of wall time
         diagnostics: bool = "true",
-        /// real time: run the node's threads under SCHED_FIFO at this priority (1-99; 0 = the default scheduler); needs CAP_SYS_NICE or an rtprio limit
+        /// run the node's threads under SCHED_FIFO at this priority (1-99; 0 = the default scheduler), for real time on a loaded machine; needs CAP_SYS_NICE or an rtprio limit
         rt_priority: i64 = "0",
         /// test `I@K`: the process hosting agent I exits (status 3) at step K before publishing it, if it computed step K-1 (a restarted process runs on; others ignore it)
         exit_at: String = "",
@@ -159,9 +159,7 @@ async fn run() -> Result<()> {
     let resolved = Settings::resolve(AgentSettings::SPECS, &cl, &fqns)?;
     let s = AgentSettings::from_settings(&resolved)?;
     // before the DDS participant and every other thread: they inherit the policy
-    if let Some(p) = formation_ros::sched::from_settings(&resolved)? {
-        formation_ros::sched::apply(p)?;
-    }
+    formation_ros::sched::apply_setting(&resolved)?;
     let formation = if s.config != pre.config {
         load::formation(&s.config)?
     } else {

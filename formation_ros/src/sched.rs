@@ -59,6 +59,17 @@ pub fn from_settings(settings: &Settings) -> Result<Option<RtPriority>> {
     RtPriority::from_value(settings.integer(SETTING), settings.origin(SETTING))
 }
 
+/// What each node does with its `rt_priority` setting, once its settings are read and before
+/// it starts any thread: [`from_settings`], then [`apply`] unless it is 0. Returns the
+/// priority applied.
+pub fn apply_setting(settings: &Settings) -> Result<Option<RtPriority>> {
+    let p = from_settings(settings)?;
+    if let Some(p) = p {
+        apply(p)?;
+    }
+    Ok(p)
+}
+
 /// Puts the calling thread under SCHED_FIFO at `p` (module documentation: call it before the
 /// node starts any thread). A refusal by the kernel is a runtime error that says what is
 /// needed.

@@ -91,7 +91,7 @@ formation_ros::typed_settings! {
         join_quiet: f64 = "0.02",
         /// publish /diagnostics once per second of wall time
         diagnostics: bool = "true",
-        /// real time: run the node's threads under SCHED_FIFO at this priority (1-99; 0 = the default scheduler); needs CAP_SYS_NICE or an rtprio limit
+        /// run the node's threads under SCHED_FIFO at this priority (1-99; 0 = the default scheduler), for real time on a loaded machine; needs CAP_SYS_NICE or an rtprio limit
         rt_priority: i64 = "0",
         /// test: at this step publish a NaN steering command before the valid one
         inject_nan_at: i64 = "-1",
@@ -196,9 +196,7 @@ async fn run() -> Result<()> {
     let resolved = Settings::resolve(PilotSettings::SPECS, &cl, &[node::fqn(&ns, &name)])?;
     let s = PilotSettings::from_settings(&resolved)?;
     // before the DDS participant and every other thread: they inherit the policy
-    if let Some(p) = formation_ros::sched::from_settings(&resolved)? {
-        formation_ros::sched::apply(p)?;
-    }
+    formation_ros::sched::apply_setting(&resolved)?;
     let formation = load::formation(&s.config)?;
     let scenario = load::scenario(&formation, &s.scenario)?;
     let source = match s.source {

@@ -98,7 +98,7 @@ formation_ros::typed_settings! {
         odom_every: i64 = "-1",
         /// publish /diagnostics once per second of wall time
         diagnostics: bool = "true",
-        /// real time: run the node's threads under SCHED_FIFO at this priority (1-99; 0 = the default scheduler); needs CAP_SYS_NICE or an rtprio limit
+        /// run the node's threads under SCHED_FIFO at this priority (1-99; 0 = the default scheduler), for real time on a loaded machine; needs CAP_SYS_NICE or an rtprio limit
         rt_priority: i64 = "0",
         /// publish /clock (only one plant_sim of a ROS domain may: false for the others)
         publish_clock: bool = "true",
@@ -718,9 +718,7 @@ async fn run() -> Result<()> {
     let resolved = Settings::resolve(PlantSettings::SPECS, &cl, &[node::fqn(&ns, &name)])?;
     let s = PlantSettings::from_settings(&resolved)?;
     // before the DDS participant and every other thread: they inherit the policy
-    if let Some(p) = formation_ros::sched::from_settings(&resolved)? {
-        formation_ros::sched::apply(p)?;
-    }
+    formation_ros::sched::apply_setting(&resolved)?;
     let formation = load::formation(&s.config)?;
     let scenario = load::scenario(&formation, &s.scenario)?;
     let dt = formation.sample_time;
